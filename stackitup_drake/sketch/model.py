@@ -1,0 +1,64 @@
+"""The result of reading a sketch: typed front-view boxes in pixels and in metres."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class SketchBox:
+    """One drawn block. box_px = [x0, y0, x1, y1] (pixels, y down); box_m = [x0, z0, x1, z1] (metres, z up)."""
+
+    id: int
+    type: str
+    confidence: float
+    box_px: list[float]
+    box_m: list[float]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": int(self.id),
+            "type": self.type,
+            "confidence": round(float(self.confidence), 4),
+            "box_px": [round(float(v), 2) for v in self.box_px],
+            "box_m": [round(float(v), 5) for v in self.box_m],
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SketchBox:
+        return cls(int(d["id"]), str(d["type"]), float(d["confidence"]), list(d["box_px"]), list(d["box_m"]))
+
+
+@dataclass
+class Sketch:
+    """All blocks read from one sketch (raster or vector), with the pixel-to-metre scale."""
+
+    image: str | None
+    scale_m_per_px: float
+    boxes: list[SketchBox] = field(default_factory=list)
+
+    def boxes_m(self) -> np.ndarray:
+        """(N, 4) array of [x0, z0, x1, z1] in metres."""
+        return np.array([b.box_m for b in self.boxes], dtype=float).reshape(-1, 4)
+
+    def boxes_px(self) -> np.ndarray:
+        """(N, 4) array of [x0, y0, x1, y1] in pixels."""
+        return np.array([b.box_px for b in self.boxes], dtype=float).reshape(-1, 4)
+
+    @property
+    def types(self) -> list[str]:
+        return [b.type for b in self.boxes]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "image": self.image,
+            "scale_m_per_px": float(self.scale_m_per_px),
+            "boxes": [b.to_dict() for b in self.boxes],
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Sketch:
+        return cls(d.get("image"), float(d["scale_m_per_px"]), [SketchBox.from_dict(b) for b in d["boxes"]])
