@@ -1,0 +1,74 @@
+"""The ``stackitup`` command line: thin wrappers over :mod:`stackitup_drake.api`.
+
+A user mistake (a bad file, an unreadable sketch) prints one line and exits with status 2; an
+interrupted run exits with 130 and leaves no half-written output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from stackitup_drake import __version__
+from stackitup_drake.errors import StackitupError
+
+EXIT_USER_ERROR = 2
+EXIT_INTERRUPTED = 130
+
+
+def _cmd_parse(args: argparse.Namespace) -> int:
+    from stackitup_drake import api
+
+    result = api.parse(args.sketch, args.library)
+    written = result.write(args.out)
+    counts = result.graph.counts()
+    n_patterns = sum(1 for r in result.graph.relations if r.is_pattern)
+    print(f"{result.source}: {len(result.sketch.boxes)} blocks, scale {result.sketch.scale_m_per_px * 1000:.3f} mm/px")
+    for b in result.sketch.boxes:
+        x0, z0, x1, z1 = b.box_m
+        print(f"  {b.id:3d} {b.type:<16s} confidence {b.confidence:.2f}  x {x0:+.3f}..{x1:+.3f} m  z {z0:.3f}..{z1:.3f} m")
+    print(f"graph: {len(result.graph.relations)} relations ({n_patterns} stability patterns): "
+          + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+    if result.graph.unsupported or result.graph.unmatched_units:
+        print(f"needs hidden support: unsupported blocks {result.graph.unsupported}, "
+              f"units matching no stability pattern {result.graph.unmatched_units}")
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stackitup",
+        description="From a rough front-view sketch to a stable 3D block structure built by a simulated FR3.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser(
+        "parse",
+        help="read a sketch: typed blocks (sketch.json, detections.png) and its relation graph (graph.json, graph.svg)",
+        description="Read a raster sketch (PNG/JPEG scan or photo) or a vector sketch (JSON list of boxes), find "
+        "every drawn block, read its type, and extract the abstract relation graph G0.",
+    )
+    p.add_argument("sketch", nargs="?", type=Path, help="the sketch (default: the shipped example)")
+    p.add_argument("--library", type=Path, help="block library JSON (default: the shipped toy blocks)")
+    p.add_argument("--out", type=Path, default=Path("out/parse"), help="output folder (default: out/parse)")
+    p.set_defaults(func=_cmd_parse)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except StackitupError as exc:
+        print(f"stackitup {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print(f"stackitup {args.command}: interrupted; no partial output was kept", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())
