@@ -1,0 +1,1 @@
+"""Robot side: the FR3 model, the station, planning and execution."""
