@@ -25,7 +25,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from stackitup_drake.blocks import BlockLibrary
+from stackitup_drake.blocks import BlockLibrary, BlockType
 
 STYLES = ("marker", "marker-fill", "ink", "pencil")
 PAPERS = ("plain", "lined", "photo")
@@ -498,10 +498,10 @@ def _draw_stray_marks(sheet: _Sheet, pen: _Pen) -> None:
         angle = rng.uniform(0, np.pi)
         a = spot + length / 2 * (1 - np.array([math.cos(angle), math.sin(angle)]))
         b = spot + length / 2 * (1 + np.array([math.cos(angle), math.sin(angle)]))
-        _ink_polyline(sheet.mask(faint), _stroke(a, b, rng, k, 2.0), faint, rng, k)
+        _ink_polyline(sheet.mask(faint), _stroke(a, b, rng, k, 2 * sheet.slop), faint, rng, k)  # idle scribbles
 
 
-def _pens(style: str, types: list, rng: np.random.Generator) -> list[_Pen]:
+def _pens(style: str, types: list[BlockType], rng: np.random.Generator) -> list[_Pen]:
     """The pen of each box: its type's colour for marker styles, one dark pen otherwise."""
     if style in ("ink", "pencil"):
         return [_dark_pen(style, rng)] * len(types)
