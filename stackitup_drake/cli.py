@@ -37,6 +37,35 @@ def _cmd_parse(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_check(args: argparse.Namespace) -> int:
+    import json
+
+    from stackitup_drake.blocks import BlockLibrary
+    from stackitup_drake.stability.check import check_structure
+
+    library = BlockLibrary.resolve(args.library)
+    print(json.dumps(check_structure(args.structure, library, "sim" if args.sim else "lp")))
+    return 0
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from stackitup_drake.blocks import BlockLibrary
+    from stackitup_drake.synth.datasets import build_datasets
+
+    library = BlockLibrary.resolve(args.library)
+    report = build_datasets(
+        library, args.out, min_per_relation=args.min_per_relation, seed=args.seed, workers=args.workers,
+        ray_address=args.ray_address, max_structures=args.max_structures,
+    )
+    rarest = sorted(report.counts.items(), key=lambda kv: kv[1])[:3]
+    state = "interrupted; kept" if report.interrupted else "generated"
+    print(f"{state} {report.structures} verified-stable structures in {report.seconds:.0f} s "
+          f"({report.structures / max(report.seconds, 1e-9):.1f}/s); rarest relations: "
+          + ", ".join(f"{n} {c}" for n, c in rarest))
+    print(f"wrote {len(report.files)} relation datasets, structures.jsonl and manifest.json to {args.out}")
+    return EXIT_INTERRUPTED if report.interrupted else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stackitup",
@@ -55,6 +84,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--library", type=Path, help="block library JSON (default: the shipped toy blocks)")
     p.add_argument("--out", type=Path, default=Path("out/parse"), help="output folder (default: out/parse)")
     p.set_defaults(func=_cmd_parse)
+
+    p = sub.add_parser(
+        "check",
+        help="judge whether a structure stands: the static-equilibrium LP, or --sim for the Drake simulation",
+        description="Print {stable, stability, falling, method, seconds} as JSON for a structure file whose "
+        "'blocks' are {id, type, size [w,l,h], position [x,y,z]} (centroids in metres, table top z = 0).",
+    )
+    p.add_argument("structure", type=Path, help="structure JSON file")
+    p.add_argument("--sim", action="store_true", help="simulate 2 s in Drake instead of the LP (slower, final)")
+    p.add_argument("--library", type=Path, help="block library for masses (default: the shipped toy blocks)")
+    p.set_defaults(func=_cmd_check)
+
+    p = sub.add_parser(
+        "generate",
+        help="generate stable structures from stability patterns and the per-relation training sets",
+        description="Compose random stable structures from the 10 stability patterns and collect the positive "
+        "examples of every relation. Ctrl-C keeps the finished batches.",
+    )
+    p.add_argument("--out", type=Path, default=Path("out/datasets"), help="output folder (default: out/datasets)")
+    p.add_argument("--library", type=Path, help="block library (default: the shipped toy blocks)")
+    p.add_argument("--min-per-relation", type=int, default=5000, help="examples wanted per relation (default 5000)")
+    p.add_argument("--max-structures", type=int, default=200_000, help="stop after this many structures")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p.add_argument("--ray-address", help="run on this Ray cluster instead (e.g. 'auto' or 'ray://host:10001')")
+    p.set_defaults(func=_cmd_generate)
     return parser
 
 

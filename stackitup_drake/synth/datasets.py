@@ -133,6 +133,32 @@ def _run_task(args: tuple[dict, dict, Task]) -> dict[str, Any]:
     return {"structure": structure.to_dict(), "examples": examples}
 
 
+def _run_generate(args: tuple[dict, dict, int]) -> dict:
+    library_dict, config_dict, seed = args
+    gen = StructureGenerator(BlockLibrary.from_dict(library_dict), GeneratorConfig(**config_dict))
+    return gen.generate(np.random.default_rng(seed)).to_dict()
+
+
+def generate_structures(
+    library: BlockLibrary,
+    n: int,
+    seed: int = 0,
+    workers: int = 2,
+    ray_address: str | None = None,
+    config: GeneratorConfig | None = None,
+) -> list[Structure]:
+    """``n`` verified-stable structures, generated in parallel; the same for any worker count."""
+    seeds = np.random.default_rng(seed).integers(2**62, size=n)
+    payload = [(library.to_dict(), asdict(config or GeneratorConfig()), int(s)) for s in seeds]
+    runner = _ray_map(ray_address, _run_generate) if ray_address else _local_map(workers)
+    try:
+        return [Structure.from_dict(d) for d in runner(_run_generate, payload)]
+    finally:
+        pool = getattr(runner, "pool", None)
+        if pool is not None:
+            pool.terminate()
+
+
 def _batch_tasks(seed: int, batch: int, size: int, counts: dict[str, int], target: int) -> list[Task]:
     """Half the batch plain, half focused on the relations furthest below ``target`` (deterministic)."""
     rng = np.random.default_rng([seed, batch])
@@ -169,7 +195,7 @@ def _local_map(workers: int) -> Callable[[Callable, list], Iterator]:
     return run
 
 
-def _ray_map(address: str) -> Callable[[Callable, list], Iterator]:
+def _ray_map(address: str, task: Callable = _run_task) -> Callable[[Callable, list], Iterator]:
     try:
         import ray
     except ImportError:
@@ -178,7 +204,7 @@ def _ray_map(address: str) -> Callable[[Callable, list], Iterator]:
         raise StackitupError("Ray is not installed: pip install 'stackitup-drake[ray]'") from None
     if not ray.is_initialized():
         ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
-    remote = ray.remote(_run_task)
+    remote = ray.remote(task)
 
     def run(fn, items):
         refs = [remote.remote(item) for item in items]
