@@ -1,0 +1,190 @@
+"""Composed sampling: the product of the relation models' distributions by annealed ULA.
+
+For a graph with N blocks and relation instances r, the composite noise estimate of block i is the mean of
+the estimates of the relation instances it takes part in (each model sees only its own blocks), so a block
+in many relations moves no faster than one in a single relation. At each of ``levels`` noise levels,
+``langevin_steps`` unadjusted Langevin steps sample the product at that level, then one ancestral step
+moves on to the next, lower level. All instances of one relation type are batched into one forward pass,
+for all K candidate structures at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from stackitup_drake.diffusion.nets import RelationDenoiser, denormalise_poses, normalise_poses, normalise_sizes
+from stackitup_drake.diffusion.schedule import T, alpha_bar
+from stackitup_drake.diffusion.train import load_model
+
+
+def default_weights_dir() -> Path:
+    return Path(str(resources.files("stackitup_drake").joinpath("data", "weights")))
+
+
+class RelationModels:
+    """The trained denoisers, loaded lazily from a weights folder (default: the package's)."""
+
+    def __init__(self, weights_dir: str | Path | None = None, device: str = "cpu"):
+        self.dir = Path(weights_dir) if weights_dir else default_weights_dir()
+        self.device = device
+        self._models: dict[str, RelationDenoiser] = {}
+
+    def available(self) -> list[str]:
+        return sorted(p.stem for p in self.dir.glob("*.pt"))
+
+    def __contains__(self, relation: str) -> bool:
+        return relation in self._models or (self.dir / f"{relation}.pt").exists()
+
+    def __getitem__(self, relation: str) -> RelationDenoiser:
+        if relation not in self._models:
+            self._models[relation] = load_model(self.dir / f"{relation}.pt", self.device)
+        return self._models[relation]
+
+
+@dataclass(frozen=True)
+class Instance:
+    """A relation instance over block indices (0..N-1); tiers 1 = base, 2 = top for patterns."""
+
+    relation: str
+    blocks: tuple[int, ...]
+    tiers: tuple[int, ...] = ()
+
+
+@dataclass
+class _Batch:
+    model: RelationDenoiser
+    index: torch.Tensor  # (R, A) block indices, padded with 0
+    mask: torch.Tensor  # (R, A) bool
+    tiers: torch.Tensor  # (R, A)
+
+
+def _batches(models: RelationModels, instances: list[Instance]) -> list[_Batch]:
+    by_type: dict[str, list[Instance]] = {}
+    for inst in instances:
+        if inst.relation in models:
+            by_type.setdefault(inst.relation, []).append(inst)
+    batches = []
+    for name, insts in sorted(by_type.items()):
+        model = models[name]
+        arity = model.spec.arity
+        insts = [i for i in insts if len(i.blocks) <= arity]  # longer rows are left to the refinement
+        if not insts:
+            continue
+        index = torch.zeros((len(insts), arity), dtype=torch.long)
+        mask = torch.zeros((len(insts), arity), dtype=torch.bool)
+        tiers = torch.zeros((len(insts), arity), dtype=torch.long)
+        for r, inst in enumerate(insts):
+            k = len(inst.blocks)
+            index[r, :k] = torch.tensor(inst.blocks)
+            mask[r, :k] = True
+            if inst.tiers:
+                tiers[r, :k] = torch.tensor(inst.tiers)
+        batches.append(_Batch(model, index, mask, tiers))
+    return batches
+
+
+def _levels(levels: int, start: int = T) -> list[int]:
+    return sorted({int(round(t)) for t in np.linspace(start, 1, levels)}, reverse=True)
+
+
+@torch.no_grad()
+def composite_eps(batches: list[_Batch], x: torch.Tensor, sizes: torch.Tensor, t: int) -> torch.Tensor:
+    """Mean noise estimate per block over its relation instances; (K, N, 3). Blocks in no relation get
+    the estimate of a standard normal prior."""
+    k, n, _ = x.shape
+    total = torch.zeros_like(x)
+    count = torch.zeros((n,), dtype=x.dtype)
+    sigma = float((1 - alpha_bar()[t]).sqrt())
+    for b in batches:
+        r, a = b.index.shape
+        poses = x[:, b.index]  # (K, R, A, 3)
+        sz = sizes[b.index][None].expand(k, r, a, 3)
+        m = b.mask[None].expand(k, r, a)
+        tiers = b.tiers[None].expand(k, r, a)
+        tt = torch.full((k * r,), t, dtype=torch.long)
+        eps = b.model(poses.reshape(k * r, a, 3), sz.reshape(k * r, a, 3), tiers.reshape(k * r, a),
+                      m.reshape(k * r, a), tt).reshape(k, r, a, 3)
+        flat = b.index[b.mask]
+        total.index_add_(1, flat, eps[:, b.mask])
+        count.index_add_(0, flat, torch.ones(len(flat), dtype=x.dtype))
+    lonely = count == 0
+    out = total / count.clamp(min=1)[None, :, None]
+    out[:, lonely] = sigma * x[:, lonely]
+    return out
+
+
+@torch.no_grad()
+def sample_poses(
+    models: RelationModels,
+    sizes_m: np.ndarray,
+    instances: list[Instance],
+    candidates: int = 16,
+    levels: int = 40,
+    langevin_steps: int = 3,
+    step_scale: float = 0.05,
+    seed: int = 0,
+    init_m: np.ndarray | None = None,
+    init_level: int | None = None,
+) -> np.ndarray:
+    """K candidate centroid sets (K, N, 3) in metres for blocks of sizes ``sizes_m`` (N, 3).
+
+    With ``init_m`` (N, 3) the chain starts from those positions noised to ``init_level`` (SDEdit), so a
+    sketch's front view guides the sample; otherwise from pure noise."""
+    gen = torch.Generator().manual_seed(seed)
+    n = len(sizes_m)
+    sizes = normalise_sizes(torch.as_tensor(np.asarray(sizes_m), dtype=torch.float32))
+    batches = _batches(models, instances)
+    ab = alpha_bar()
+    start = T if init_m is None or init_level is None else init_level
+    ts = _levels(levels, start)
+    noise = torch.randn((candidates, n, 3), generator=gen)
+    if init_m is None or init_level is None:
+        x = noise
+    else:
+        x0 = normalise_poses(torch.as_tensor(np.asarray(init_m), dtype=torch.float32))[None]
+        x = ab[start].sqrt() * x0 + (1 - ab[start]).sqrt() * noise
+    for i, t in enumerate(ts):
+        sigma2 = float(1 - ab[t])
+        for _ in range(langevin_steps):  # ULA at this level: x += eta * score + sqrt(2 eta) xi
+            eps = composite_eps(batches, x, sizes, t)
+            eta = step_scale * sigma2
+            x = x - eta / np.sqrt(sigma2) * eps + np.sqrt(2 * eta) * torch.randn(x.shape, generator=gen)
+        s = ts[i + 1] if i + 1 < len(ts) else 0
+        eps = composite_eps(batches, x, sizes, t)
+        x = _ancestral_step(x, eps, float(ab[t]), float(ab[s]), gen)
+    return denormalise_poses(x).numpy().astype(float)
+
+
+def _ancestral_step(x: torch.Tensor, eps: torch.Tensor, ab_t: float, ab_s: float, gen) -> torch.Tensor:
+    """One DDPM reverse step from level t to the lower level s (strided), with a clipped x0 estimate."""
+    x0 = ((x - np.sqrt(1 - ab_t) * eps) / np.sqrt(ab_t)).clamp(-2, 2)
+    if ab_s >= 1.0:
+        return x0
+    beta = 1 - ab_t / ab_s
+    mean = (np.sqrt(ab_s) * beta / (1 - ab_t)) * x0 + (np.sqrt(ab_t / ab_s) * (1 - ab_s) / (1 - ab_t)) * x
+    var = beta * (1 - ab_s) / (1 - ab_t)
+    return mean + np.sqrt(var) * torch.randn(x.shape, generator=gen)
+
+
+@torch.no_grad()
+def sample_single(model: RelationDenoiser, sizes_m: np.ndarray, mask: np.ndarray, tiers: np.ndarray,
+                  levels: int = 100, seed: int = 0) -> np.ndarray:
+    """Raw samples of one relation model: (B, A, 3) centroids in metres for (B, A, 3) sizes (ancestral
+    sampling over ``levels`` strided steps, no composition, no refinement)."""
+    gen = torch.Generator().manual_seed(seed)
+    sizes = normalise_sizes(torch.as_tensor(sizes_m, dtype=torch.float32))
+    m = torch.as_tensor(mask, dtype=torch.bool)
+    tr = torch.as_tensor(tiers, dtype=torch.long)
+    ab = alpha_bar()
+    ts = _levels(levels)
+    x = torch.randn(sizes.shape, generator=gen) * m[..., None]
+    for i, t in enumerate(ts):
+        eps = model(x, sizes, tr, m, torch.full((len(x),), t, dtype=torch.long))
+        s = ts[i + 1] if i + 1 < len(ts) else 0
+        x = _ancestral_step(x, eps, float(ab[t]), float(ab[s]), gen) * m[..., None]
+    return denormalise_poses(x).numpy().astype(float)

@@ -1,0 +1,175 @@
+"""Training the per-relation denoisers: seeded, resumable, with progress and a loss log.
+
+    train_relation("left-of", datasets_dir, weights_dir, steps=20000)
+
+Each relation's checkpoint (model, optimiser, step, random state) lives in ``<work_dir>/<relation>.ckpt``
+so an interrupted run resumes where it stopped; the loss log is ``<work_dir>/<relation>.loss.csv``. The
+finished model is saved compactly (float16 weights and its spec) as ``<weights_dir>/<relation>.pt``,
+loadable with ``torch.load(..., weights_only=True)``.
+
+Examples from one structure in ten (by structure index) are held out for evaluation.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from stackitup_drake.diffusion.nets import ModelSpec, RelationDenoiser, normalise_poses, normalise_sizes, spec_for
+from stackitup_drake.diffusion.schedule import T, alpha_bar
+from stackitup_drake.relations import GEOMETRIC_RELATIONS
+from stackitup_drake.synth.datasets import RelationDataset
+
+HELD_OUT_EVERY = 10  # structures with index % 10 == 0 are held out
+MAX_ARITY = 8  # longer rows and grids are left out of the transformers' training sets
+SHIFT_M = 0.08  # translation augmentation (metres, x and y) for relations that do not involve the table
+
+
+@dataclass
+class TrainConfig:
+    steps: int = 20000
+    batch_size: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    hidden: int = 128
+    seed: int = 0
+    checkpoint_every: int = 1000
+    device: str = "cpu"
+
+
+@dataclass
+class Split:
+    poses: torch.Tensor  # (M, K, 3) normalised
+    sizes: torch.Tensor  # (M, K, 3) normalised
+    tiers: torch.Tensor  # (M, K) long
+    mask: torch.Tensor  # (M, K) bool
+
+
+def split_dataset(ds: RelationDataset, arity: int, held_out: bool) -> Split:
+    """The training (or held-out) examples, padded or cut to ``arity`` slots."""
+    keep = (ds.structure % HELD_OUT_EVERY == 0) == held_out
+    keep &= ds.mask.sum(axis=1) <= arity
+    k = min(arity, ds.sizes.shape[1])
+
+    def pad(a: np.ndarray, fill=0) -> np.ndarray:
+        a = a[keep][:, :k]
+        if k < arity:
+            shape = (a.shape[0], arity - k) + a.shape[2:]
+            a = np.concatenate([a, np.full(shape, fill, dtype=a.dtype)], axis=1)
+        return a
+
+    return Split(
+        normalise_poses(torch.from_numpy(pad(ds.positions)).float()),
+        normalise_sizes(torch.from_numpy(pad(ds.sizes)).float()),
+        torch.from_numpy(pad(ds.tiers)).long(),
+        torch.from_numpy(pad(ds.mask, False)),
+    )
+
+
+def save_weights(model: RelationDenoiser, path: Path, info: dict) -> None:
+    state = {k: v.detach().to(torch.float16).cpu() for k, v in model.state_dict().items()}
+    tmp = path.with_suffix(".tmp")
+    torch.save({"spec": model.spec.to_dict(), "state": state, "info": info}, tmp)
+    tmp.replace(path)
+
+
+def load_model(path: str | Path, device: str = "cpu") -> RelationDenoiser:
+    blob = torch.load(path, map_location=device, weights_only=True)
+    model = RelationDenoiser(ModelSpec(**blob["spec"]))
+    model.load_state_dict({k: v.float() for k, v in blob["state"].items()})
+    return model.to(device).eval()
+
+
+def train_relation(
+    relation: str,
+    datasets_dir: str | Path,
+    weights_dir: str | Path,
+    work_dir: str | Path,
+    config: TrainConfig | None = None,
+    progress: bool = True,
+) -> dict:
+    """Train (or resume training) the denoiser of one relation; returns a summary."""
+    from tqdm import tqdm
+
+    cfg = config or TrainConfig()
+    datasets_dir, weights_dir, work_dir = Path(datasets_dir), Path(weights_dir), Path(work_dir)
+    weights_dir.mkdir(parents=True, exist_ok=True)
+    work_dir.mkdir(parents=True, exist_ok=True)
+    ds = RelationDataset.load(datasets_dir / f"{relation}.npz")
+    spec = spec_for(relation, min(MAX_ARITY, ds.sizes.shape[1]), cfg.hidden)
+    data = split_dataset(ds, spec.arity, held_out=False)
+    if len(data.poses) == 0:
+        raise ValueError(f"no training examples for {relation}")
+    shift = relation not in GEOMETRIC_RELATIONS or GEOMETRIC_RELATIONS[relation].kind != "table"
+
+    torch.manual_seed(cfg.seed)
+    model = RelationDenoiser(spec).to(cfg.device)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.steps, pct_start=0.05)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    step = 0
+    ckpt = work_dir / f"{relation}.ckpt"
+    log_path = work_dir / f"{relation}.loss.csv"
+    if ckpt.exists():
+        state = torch.load(ckpt, map_location=cfg.device, weights_only=False)
+        if state["steps"] == cfg.steps:
+            model.load_state_dict(state["model"])
+            opt.load_state_dict(state["opt"])
+            sched.load_state_dict(state["sched"])
+            gen.set_state(state["gen"])
+            step = state["step"]
+    ab = alpha_bar().to(cfg.device)
+    tensors = [x.to(cfg.device) for x in (data.poses, data.sizes, data.tiers, data.mask)]
+    start = time.perf_counter()
+    log = log_path.open("a", newline="")
+    writer = csv.writer(log)
+    if step == 0:
+        log.truncate(0)
+        writer.writerow(["step", "loss"])
+    bar = tqdm(total=cfg.steps, initial=step, desc=relation, disable=not progress, leave=False)
+    running = None
+    model.train()
+    try:
+        while step < cfg.steps:
+            idx = torch.randint(len(tensors[0]), (cfg.batch_size,), generator=gen)
+            x0, sizes, tiers, mask = (x[idx.to(cfg.device)] for x in tensors)
+            if shift:
+                offset = (torch.rand((cfg.batch_size, 1, 3), generator=gen) * 2 - 1) * (SHIFT_M / 0.3)
+                offset[..., 2] = 0
+                x0 = x0 + offset.to(cfg.device)
+            t = torch.randint(1, T + 1, (cfg.batch_size,), generator=gen).to(cfg.device)
+            noise = torch.randn(x0.shape, generator=gen).to(cfg.device) * mask[..., None]
+            a = ab[t][:, None, None]
+            xt = a.sqrt() * x0 + (1 - a).sqrt() * noise
+            pred = model(xt, sizes, tiers, mask, t)
+            loss = ((pred - noise) ** 2 * mask[..., None]).sum() / (mask.sum() * 3)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            opt.step()
+            sched.step()
+            step += 1
+            running = loss.item() if running is None else 0.98 * running + 0.02 * loss.item()
+            if step % 50 == 0:
+                writer.writerow([step, f"{running:.5f}"])
+                bar.update(50)
+                bar.set_postfix(loss=f"{running:.4f}")
+            if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+                log.flush()
+                torch.save(
+                    {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+                     "gen": gen.get_state(), "step": step, "steps": cfg.steps},
+                    ckpt,
+                )
+    finally:
+        bar.close()
+        log.close()
+    info = {"steps": cfg.steps, "seed": cfg.seed, "train_examples": len(data.poses), "final_loss": running,
+            "seconds_this_run": round(time.perf_counter() - start, 1)}
+    save_weights(model, weights_dir / f"{relation}.pt", info)
+    return {"relation": relation, **info}
