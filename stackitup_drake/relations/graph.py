@@ -153,7 +153,7 @@ class RelationGraph:
     def to_pydot(self, colors: dict[str, str] | None = None) -> pydot.Dot:
         """A drawing: blocks as boxes (library colour, hidden ones dashed), binary relations as labelled
         arrows, n-ary relations and stability patterns as small nodes linked to their blocks."""
-        dot = pydot.Dot("relations", graph_type="digraph", rankdir="BT", fontname="Helvetica", fontsize="10")
+        dot = pydot.Dot("relations", graph_type="digraph", rankdir="TB", fontname="Helvetica", fontsize="10")
         dot.set_node_defaults(fontname="Helvetica", fontsize="10")
         dot.set_edge_defaults(fontname="Helvetica", fontsize="8")
         colors = colors or {}
@@ -170,11 +170,14 @@ class RelationGraph:
                 )
             )
         if any(TABLE in r.args for r in self.relations):
-            dot.add_node(pydot.Node("table", shape="underline", label="table"))
+            dot.add_node(pydot.Node("table", shape="underline", label="table", width="3"))
         for k, r in enumerate(self.relations):
             names = ["table" if a == TABLE else f"b{a}" for a in r.args]
             if len(r.args) == 2 and not r.is_pattern:
-                dot.add_edge(pydot.Edge(names[0], names[1], label=r.type, color="#777777"))
+                # Only "above" relations rank the drawing (upper blocks on top, the table at the bottom).
+                vertical = r.type.startswith(("supported-by", "vertical-aligned")) or TABLE in r.args
+                dot.add_edge(pydot.Edge(names[0], names[1], label=r.type, color="#777777",
+                                        constraint="true" if vertical else "false"))
                 continue
             rid = f"r{k}"
             dot.add_node(
@@ -189,7 +192,7 @@ class RelationGraph:
             )
             for a, name in zip(r.args, names):
                 role = "base" if a in r.base else "top" if a in r.top else ""
-                dot.add_edge(pydot.Edge(name, rid, label=role, arrowhead="none", style="dotted"))
+                dot.add_edge(pydot.Edge(rid, name, label=role, arrowhead="none", style="dotted", constraint="false"))
         return dot
 
     def write_svg(self, path: str | Path, colors: dict[str, str] | None = None) -> None:
