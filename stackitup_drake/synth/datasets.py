@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import signal
+import threading
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -108,8 +110,12 @@ class Task:
 
 
 def focus_config(base: GeneratorConfig, focus: str | None) -> GeneratorConfig:
-    """The generator settings that make relation ``focus`` more frequent."""
+    """The generator settings that make relation ``focus`` more frequent: more, smaller towers, and the
+    focused pattern drawn far more often (or floors for the row and grid relations)."""
     cfg = GeneratorConfig(**asdict(base))
+    if focus is None:
+        return cfg
+    cfg.max_towers, cfg.min_blocks = 6, 10
     if focus in STABILITY_PATTERNS:
         cfg.pattern_weights = {focus: 12.0}
     elif focus in _FLOOR_RELATIONS:
@@ -117,6 +123,7 @@ def focus_config(base: GeneratorConfig, focus: str | None) -> GeneratorConfig:
         if focus.startswith("random-split"):
             cfg.floor_mixed = 1.0
             cfg.floor_apart = 1.0 if focus.endswith("sparse") else 0.0
+            cfg.neighbour_probability = 0.0  # a floor next to another would merge into one group
     return cfg
 
 
@@ -160,13 +167,14 @@ def generate_structures(
 
 
 def _batch_tasks(seed: int, batch: int, size: int, counts: dict[str, int], target: int) -> list[Task]:
-    """Half the batch plain, half focused on the relations furthest below ``target`` (deterministic)."""
+    """One task in four plain, the others focused on relations below ``target`` in proportion to their
+    shortfall (deterministic in the seed and batch number)."""
     rng = np.random.default_rng([seed, batch])
     short = {n: target - c for n, c in counts.items() if c < target}
     tasks = []
     for k in range(size):
         focus = None
-        if short and k % 2 == 1:
+        if short and k % 4 != 0:
             names = sorted(short)
             w = np.array([short[n] for n in names], float)
             focus = str(rng.choice(names, p=w / w.sum()))
@@ -241,6 +249,7 @@ def build_datasets(
     start = time.perf_counter()
     interrupted = False
     bar = tqdm(total=len(ALL_RELATIONS), desc="relations at target", unit="rel", disable=not progress)
+    previous_term = _interrupt_on_sigterm()
     try:
         batch = 0
         while len(structures) < max_structures:
@@ -271,6 +280,8 @@ def build_datasets(
         pool = getattr(runner, "pool", None)
         if pool is not None:
             pool.terminate()
+        if previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
     files = _write(out_dir, examples, sources, structures, library, seed)
     return BuildReport(
         structures=len(structures),
@@ -279,6 +290,17 @@ def build_datasets(
         interrupted=interrupted,
         files=files,
     )
+
+
+def _interrupt_on_sigterm():
+    """Treat SIGTERM like Ctrl-C (keep the finished batches); returns the previous handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    return signal.signal(signal.SIGTERM, handler)
 
 
 def _write(out_dir: Path, examples, sources, structures, library: BlockLibrary, seed: int) -> list[str]:

@@ -39,6 +39,7 @@ class GeneratorConfig:
     floor_probability: float = 0.25  # a tower starts with a row of blocks on the table, not a pattern
     floor_mixed: float = 0.6  # a floor mixes block types (an irregular split), else one type
     floor_apart: float = 0.5  # a mixed floor's blocks stand just apart, else touching
+    neighbour_probability: float = 0.6  # a new tower stands right next to a block already on the table
     pattern_weights: dict[str, float] | None = None  # relative frequencies (default: all equal)
 
 
@@ -186,7 +187,7 @@ class StructureGenerator:
         r = rng.random()
         if not ground and r < 0.4:
             return -centre
-        if ground and r < 0.6:
+        if ground and r < self.cfg.neighbour_probability:
             nb = ground[int(rng.integers(len(ground)))]
             axis = X if rng.random() < 0.7 else Y
             side = rng.choice([-1.0, 1.0])
