@@ -1,0 +1,260 @@
+"""Block types for sketch boxes: by outline colour, by proportions and relative size, and the global scale.
+
+Two sources of evidence, combined per sketch:
+
+* **Colour.** A box outlined in a library type's colour is that type. Colours are compared in CIE Lab with
+  CIEDE2000, lightness down-weighted (k_L = 2) because a marker reads lighter or darker in a photo than its
+  nominal colour while its hue holds.
+* **Shape.** With one global scale s (metres per pixel), a box of w x h pixels should measure the type's
+  [size[0], size[2]] (the front view shows width and height; depth is unseen). The fit minimises a robust
+  (Cauchy) cost of the log-size errors over s and the types jointly: for a fixed s each box simply takes its
+  cheapest type, so the joint optimum is a 1-D search over log s followed by a least-squares refinement.
+
+A box's confidence is 1 - exp(-margin), the margin being how much the whole sketch's cost rises when that
+box is forced to any other type (the scale free to move): an ambiguous sketch (a lone cube that could be
+small or large) gets a low confidence, a well-determined box a confidence near 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from stackitup_drake.blocks import BlockLibrary
+from stackitup_drake.errors import SketchError
+
+# Log-size error that costs one unit: hand-drawn blocks are off by ~10-15 % per side.
+SIGMA_LOG = 0.15
+# Colour distances (CIEDE2000, k_L = 2).
+COLOUR_MATCH_MAX = 30.0  # beyond this from every library colour, an outline colour belongs to no type
+NEUTRAL_CHROMA = 14.0  # an outline less colourful than this is dark ink / pencil, unless a library colour is close
+NEUTRAL_MATCH_MAX = 12.0  # ... within this
+
+
+@dataclass
+class TypeFit:
+    """Result of assigning types: one type name and confidence per box, and the scale in metres per unit."""
+
+    types: list[str]
+    confidence: np.ndarray
+    scale: float
+    mode: str  # "colour", "shape", "mixed" (some boxes by colour, the rest by shape) or "given"
+    cost: float = 0.0
+    by_colour: np.ndarray | None = None  # which boxes got their type from their colour
+
+
+# ----------------------------------------------------------------------------------------------- colour
+
+
+def hex_to_lab(colours: list[str]) -> np.ndarray:
+    """'#rrggbb' strings -> (N, 3) CIE Lab (D65, L in 0..100)."""
+    rgb = np.array([[int(c[i : i + 2], 16) for i in (1, 3, 5)] for c in colours], np.float32) / 255.0
+    return cv2.cvtColor(rgb[:, None, ::-1].copy(), cv2.COLOR_BGR2Lab).reshape(-1, 3).astype(float)
+
+
+def ciede2000(lab1: np.ndarray, lab2: np.ndarray, k_l: float = 2.0) -> np.ndarray:
+    """CIEDE2000 colour difference, broadcast over leading axes of (..., 3) Lab arrays."""
+    L1, a1, b1 = np.moveaxis(np.asarray(lab1, float), -1, 0)
+    L2, a2, b2 = np.moveaxis(np.asarray(lab2, float), -1, 0)
+    c_bar = (np.hypot(a1, b1) + np.hypot(a2, b2)) / 2
+    g = 0.5 * (1 - np.sqrt(c_bar**7 / (c_bar**7 + 25.0**7)))
+    a1p, a2p = a1 * (1 + g), a2 * (1 + g)
+    c1p, c2p = np.hypot(a1p, b1), np.hypot(a2p, b2)
+    h1p = np.degrees(np.arctan2(b1, a1p)) % 360
+    h2p = np.degrees(np.arctan2(b2, a2p)) % 360
+    dL, dC = L2 - L1, c2p - c1p
+    dh = h2p - h1p
+    dh = np.where(dh > 180, dh - 360, np.where(dh < -180, dh + 360, dh))
+    dh = np.where(c1p * c2p == 0, 0.0, dh)
+    dH = 2 * np.sqrt(c1p * c2p) * np.sin(np.radians(dh / 2))
+    L_bar, c_barp = (L1 + L2) / 2, (c1p + c2p) / 2
+    hsum = h1p + h2p
+    h_bar = np.where(np.abs(h1p - h2p) > 180, (hsum + 360) / 2, hsum / 2)
+    h_bar = np.where(c1p * c2p == 0, hsum, h_bar)
+    t = (1 - 0.17 * np.cos(np.radians(h_bar - 30)) + 0.24 * np.cos(np.radians(2 * h_bar))
+         + 0.32 * np.cos(np.radians(3 * h_bar + 6)) - 0.20 * np.cos(np.radians(4 * h_bar - 63)))
+    s_l = 1 + 0.015 * (L_bar - 50) ** 2 / np.sqrt(20 + (L_bar - 50) ** 2)
+    s_c = 1 + 0.045 * c_barp
+    s_h = 1 + 0.015 * c_barp * t
+    r_t = (-2 * np.sqrt(c_barp**7 / (c_barp**7 + 25.0**7))
+           * np.sin(np.radians(60 * np.exp(-(((h_bar - 275) / 25) ** 2)))))
+    return np.sqrt((dL / (k_l * s_l)) ** 2 + (dC / s_c) ** 2 + (dH / s_h) ** 2 + r_t * (dC / s_c) * (dH / s_h))
+
+
+def colour_distances(colours_lab: np.ndarray, library: BlockLibrary) -> np.ndarray:
+    """(N, T) CIEDE2000 distances from box outline colours to the library's type colours."""
+    lib = hex_to_lab([t.color for t in library])
+    return ciede2000(np.asarray(colours_lab, float)[:, None, :], lib[None, :, :])
+
+
+def lab_hex(lab: np.ndarray) -> str:
+    bgr = cv2.cvtColor(np.asarray(lab, np.float32).reshape(1, 1, 3), cv2.COLOR_Lab2BGR).reshape(3)
+    r, g, b = (int(round(float(np.clip(v, 0, 1)) * 255)) for v in bgr[::-1])
+    return f"#{r:02x}{g:02x}{b:02x}"
+
+
+# ----------------------------------------------------------------------------------------------- shape fit
+
+
+def _front_sizes(library: BlockLibrary) -> np.ndarray:
+    """(T, 2) log of each type's front-view [width, height] in metres."""
+    s = library.sizes()
+    return np.log(s[:, [0, 2]])
+
+
+def size_errors(sizes: np.ndarray, library: BlockLibrary, scale: float) -> np.ndarray:
+    """(N, T) largest absolute log-size error (width or height) of each box as each type at ``scale``."""
+    log_wh = np.log(np.asarray(sizes, float).reshape(-1, 2) * scale)
+    return np.abs(log_wh[:, None, :] - _front_sizes(library)[None, :, :]).max(axis=2)
+
+
+def _rho(z: np.ndarray) -> np.ndarray:
+    """Cauchy loss: quadratic for small errors, logarithmic for outliers (a badly drawn box)."""
+    return np.log1p(z * z)
+
+
+def _pair_costs(log_wh: np.ndarray, log_type: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(G, N, T) cost of box n as type t at log-scales u (G,)."""
+    r = log_wh[None, :, None, :] + u[:, None, None, None] - log_type[None, None, :, :]
+    return _rho(r / SIGMA_LOG).sum(axis=-1)
+
+
+def fit_types(
+    sizes: np.ndarray,
+    library: BlockLibrary,
+    known: list[str | None] | None = None,
+    scale_prior: tuple[float, float] | None = None,
+) -> TypeFit:
+    """Jointly fit one scale (metres per unit of ``sizes``) and a type per box.
+
+    ``sizes``: (N, 2) box [width, height] in any unit (pixels). ``known``: a type name for boxes whose
+    type is given (by colour or by the user), None where it is to be inferred. ``scale_prior``: optional
+    (scale, sigma of log scale) when the unit is known to be roughly metric.
+    """
+    sizes = np.asarray(sizes, float).reshape(-1, 2)
+    n = len(sizes)
+    if n == 0:
+        raise SketchError("no boxes to assign types to")
+    if not np.all(np.isfinite(sizes)) or np.any(sizes <= 0):
+        raise SketchError("box sizes must be positive")
+    names = library.names
+    known = list(known) if known is not None else [None] * n
+    kidx = np.array([names.index(k) if k is not None else -1 for k in known])
+    free = kidx < 0
+    log_wh = np.log(sizes)
+    log_t = _front_sizes(library)
+
+    # Search grid over log-scale: every box/type pairing's implied scale, padded, at a fine step.
+    implied = (log_t[None, :, :] - log_wh[:, None, :]).ravel()
+    if scale_prior is not None:
+        implied = np.append(implied, np.log(scale_prior[0]))
+    step = SIGMA_LOG / 10
+    u = np.arange(implied.min() - 3 * SIGMA_LOG, implied.max() + 3 * SIGMA_LOG + step, step)
+    cost = _pair_costs(log_wh, log_t, u)  # (G, N, T)
+    fixed = np.zeros(len(u))
+    if (~free).any():
+        fixed = cost[:, ~free, :][:, np.arange((~free).sum()), kidx[~free]].sum(axis=1)
+    prior = np.zeros(len(u))
+    if scale_prior is not None:
+        prior = ((u - np.log(scale_prior[0])) / scale_prior[1]) ** 2
+    best_free = cost[:, free, :].min(axis=2) if free.any() else np.zeros((len(u), 0))
+    total = fixed + prior + best_free.sum(axis=1)
+    g = int(np.argmin(total))
+
+    # Refine: alternate type choice and the robust (IRLS) least-squares scale.
+    uu = float(u[g])
+    for _ in range(8):
+        c = _pair_costs(log_wh, log_t, np.array([uu]))[0]
+        t_idx = np.where(free, c.argmin(axis=1), kidx)
+        r = log_t[t_idx] - log_wh  # u that would fit each dimension exactly
+        w = 1.0 / (1.0 + ((uu - r) / SIGMA_LOG) ** 2)
+        num, den = float((w * r).sum()), float(w.sum())
+        if scale_prior is not None:
+            wp = (SIGMA_LOG / scale_prior[1]) ** 2
+            num, den = num + wp * np.log(scale_prior[0]), den + wp
+        new = num / den
+        if abs(new - uu) < 1e-6:
+            break
+        uu = new
+    c = _pair_costs(log_wh, log_t, np.array([uu]))[0]
+    t_idx = np.where(free, c.argmin(axis=1), kidx)
+    best_cost = float(c[np.arange(n), t_idx].sum())
+    if scale_prior is not None:
+        best_cost += float(((uu - np.log(scale_prior[0])) / scale_prior[1]) ** 2)
+    best_cost = min(best_cost, float(total[g]))
+
+    conf = np.ones(n)
+    if free.any() and len(names) > 1:
+        # Margin: the cheapest whole-sketch cost with box i forced off its chosen type (scale free).
+        fi = np.flatnonzero(free)
+        alt = cost[:, fi, :].copy()
+        alt[:, np.arange(len(fi)), t_idx[fi]] = np.inf
+        alt_best = alt.min(axis=2)  # (G, F)
+        forced = total[:, None] - best_free + alt_best
+        margin = np.maximum(0.0, forced.min(axis=0) - best_cost)
+        conf[fi] = 1.0 - np.exp(-margin)
+    mode = "given" if not free.any() else "shape"
+    return TypeFit([names[i] for i in t_idx], conf, float(np.exp(uu)), mode, best_cost, ~free)
+
+
+# ----------------------------------------------------------------------------------------------- both
+
+
+def assign_types(
+    sizes: np.ndarray,
+    colours_lab: np.ndarray | None,
+    library: BlockLibrary,
+    where: str = "sketch",
+    box_names: list[str] | None = None,
+) -> TypeFit:
+    """Types for raster boxes: by colour where the outline is coloured, by shape where it is dark ink.
+
+    The mode is decided per sketch: a box is colour-labelled when its outline is chromatic or close to a
+    library colour (a library may hold a dark colour such as navy); every other box is inferred from its
+    shape with the scale fitted to all boxes. A chromatic outline far from every library colour is an
+    error. A sketch whose boxes all carry the same colour while their shapes disagree with that one type is
+    read as drawn with a coloured pen (shape mode).
+    """
+    sizes = np.asarray(sizes, float).reshape(-1, 2)
+    n = len(sizes)
+    box_names = box_names or [f"box {i}" for i in range(n)]
+    if colours_lab is None:
+        return fit_types(sizes, library)
+    colours_lab = np.asarray(colours_lab, float).reshape(-1, 3)
+    d = colour_distances(colours_lab, library)  # (N, T)
+    chroma = np.hypot(colours_lab[:, 1], colours_lab[:, 2])
+    lib_lab = hex_to_lab([t.color for t in library])
+    order = np.argsort(d, axis=1)
+    best = order[:, 0]
+    dbest = d[np.arange(n), best]
+    neutral = chroma < NEUTRAL_CHROMA
+    # A neutral (grey/black) outline is labelled only by a close library colour that is itself near-neutral.
+    lib_neutral = np.hypot(lib_lab[:, 1], lib_lab[:, 2]) < 2 * NEUTRAL_CHROMA
+    labelled = np.where(neutral, (dbest <= NEUTRAL_MATCH_MAX) & lib_neutral[best], True)
+    for i in np.flatnonzero(labelled & ~neutral & (dbest > COLOUR_MATCH_MAX)):
+        near = library.names[best[i]]
+        raise SketchError(
+            f"{where}: {box_names[i]} is outlined in {lab_hex(colours_lab[i])}, which is not the colour of any "
+            f"block type (nearest: {near} {library[near].color}, colour difference {dbest[i]:.0f}); "
+            "draw it in a type's colour or in dark ink"
+        )
+    if not labelled.any():
+        return fit_types(sizes, library)
+    known = [library.names[best[i]] if labelled[i] else None for i in range(n)]
+    fit = fit_types(sizes, library, known)
+    if labelled.all() and n >= 2 and len(set(known)) == 1:
+        # One colour for everything: a coloured pen, unless the boxes really all look like that type.
+        free = fit_types(sizes, library)
+        if fit.cost - free.cost > max(2.0, 0.5 * n):
+            return free
+    # Colour confidence: the margin to the second-nearest library colour, discounted for a distant match.
+    if len(library) > 1:
+        d2 = d[np.arange(n), order[:, 1]]
+        cc = (1.0 - np.exp(-(d2 - dbest) / 8.0)) * np.exp(-np.maximum(0.0, dbest - 10.0) / 20.0)
+    else:
+        cc = np.exp(-np.maximum(0.0, dbest - 10.0) / 20.0)
+    conf = np.where(labelled, np.clip(cc, 0.0, 1.0), fit.confidence)
+    mode = "colour" if labelled.all() else "mixed"
+    return TypeFit(fit.types, conf, fit.scale, mode, fit.cost, labelled)

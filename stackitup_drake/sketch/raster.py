@@ -1,0 +1,904 @@
+"""Raster sketches: an image (scan or photo) -> axis-aligned block boxes in pixels, with each box's ink colour.
+
+Pipeline (every length is relative to the image, the drawing or the measured stroke width):
+
+1. Decode at a working resolution (large photos are decoded reduced), after checking the header size.
+2. Divide by a background estimate (a large grey dilation of a downscaled copy): uneven light and paper tint go.
+3. Ink score = 1 - min(R, G, B) of the normalised image: high for dark *and* for saturated strokes, low for
+   paper, light fills and light ruled lines. A white top-hat keeps thin strokes and drops flat fills.
+4. Deskew: the dominant stroke direction (4-fold gradient-orientation average) within +-12 degrees.
+5. Remove ruled lines of lined paper (families of page-spanning thin lines), keeping stronger ink on them.
+6. Holes of the ink mask (regions not connected to the page border) = block interiors, found at a few
+   gap-closing sizes; a coarser level only adds blocks that a finer level missed or splits a finer hole
+   that was two blocks joined through a gap in their shared edge.
+7. Each hole -> a box out to the stroke centre line (interior grown by half the local stroke width); holes
+   that are too small (letters), not rectangular (text, gaps between blocks), unfilled in a filled sketch,
+   or gaps closed only by a drawn ground line are rejected.
+
+Output frame: boxes are axis-aligned in the *deskewed* frame, which is the image rotated about the centre of
+the drawing (so the drawing stays where it is in the image), then scaled to the original image's pixels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from stackitup_drake.errors import SketchError
+
+MAX_SIDE = 8000  # larger images are refused before decoding
+WORK_SIDE = 1000  # long side of the working resolution
+MAX_WORK_STROKE, WORK_STROKE, MIN_WORK_SIDE = 5.5, 4.0, 400  # thicker strokes: work at a coarser scale
+# Ink threshold relative to the strongest stroke nearby: low enough for a faint pencil line next to a dark
+# one, high enough that a light fill next to its own dark outline stays paper.
+LOCAL_REL = 0.35
+MAX_DESKEW_DEG = 12.0
+MIN_DESKEW_DEG = 0.25
+
+# Rectangularity: a hole must overlap its robust box at IoU >= this; a disc (a letter o) gets ~0.8 against
+# its robust box, hand-drawn boxes >= 0.9 (thin ones, which wobble more, are judged by edge deviation).
+MIN_RECT_IOU = 0.86
+# When a gap had to be closed, each side of the hole must still be drawn along at least this fraction.
+MIN_SIDE_DRAWN = 0.6
+# A hole that was one block at a finer level splits only along a mostly drawn wall (not an overshoot).
+MIN_SPLIT_DRAWN = 0.75
+# A block interior is at least this many stroke widths on its longer side (letter holes are 1-3 across).
+MIN_LONG_STROKES = 3.0
+# ... and at least this fraction of the largest block's area.
+MIN_AREA_REL = 0.004
+# Gap-closing sizes as fractions of the image size (sqrt of its area); 0 = no closing. The largest, 3 %,
+# closes gaps of about 11 px in a 400 x 360 px scan.
+CLOSE_LEVELS = (0.0, 0.006, 0.012, 0.018, 0.024, 0.03, 0.04, 0.05)
+
+
+@dataclass
+class RasterBox:
+    """One detected block outline. ``box_px`` = [x0, y0, x1, y1] in original pixels (deskewed frame)."""
+
+    box_px: np.ndarray
+    color_lab: np.ndarray  # median Lab (L 0..100) of the outline's stroke pixels, after light normalisation
+    color_hex: str
+    stroke_px: float  # the outline's stroke width in original pixels
+    rect_iou: float  # hole vs its box: how rectangular the interior is
+    fill: float  # mean ink score of the interior (0 = paper)
+    level: int = 0  # the gap-closing level at which the outline first closed (0 = closed as drawn)
+    drawn: float = 1.0  # fraction of the outline drawn (the rest was bridged by gap closing)
+    strip: bool = False  # a thin strip between blocks: a gap or overlap, unless the library has such a block
+
+
+@dataclass
+class RasterResult:
+    """Everything read from one image."""
+
+    boxes: list[RasterBox]
+    coloured: bool  # the outlines are chromatic (colour-labelled sketch) rather than dark ink
+    image_size: tuple[int, int]  # (width, height) of the original image
+    angle_deg: float  # the page rotation that was removed
+    stroke_px: float
+    ground_y_px: float | None = None  # a drawn ground line (original pixels, deskewed frame), if any
+    filled: bool = False
+    work_scale: float = 1.0  # original pixels per working pixel
+    debug: dict = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------------------------- decoding
+
+
+def _image_size(path: Path) -> tuple[int, int, bool]:
+    """(width, height, has_alpha) from the header only; SketchError if the file is not an image."""
+    try:
+        from PIL import Image, UnidentifiedImageError
+    except ImportError:  # pragma: no cover - Pillow is optional; fall back to a cheap reduced decode
+        img = cv2.imread(str(path), cv2.IMREAD_REDUCED_COLOR_8)
+        if img is None:
+            raise SketchError(f"{path}: not an image that can be read (PNG, JPEG, ...)") from None
+        return img.shape[1] * 8, img.shape[0] * 8, False
+    Image.MAX_IMAGE_PIXELS = None  # we check the size ourselves, from the header
+    try:
+        with Image.open(path) as im:
+            w, h = im.size
+            alpha = im.mode in ("RGBA", "LA", "PA", "La") or "transparency" in im.info
+    except UnidentifiedImageError:
+        raise SketchError(f"{path}: not an image that can be read (PNG, JPEG, ...)") from None
+    except OSError as exc:
+        raise SketchError(f"{path}: cannot read image: {exc}") from None
+    return w, h, alpha
+
+
+def load_image(path: str | Path, work_side: int = WORK_SIDE) -> tuple[np.ndarray, float, tuple[int, int]]:
+    """Decode an image at a working resolution: (BGR uint8, original pixels per working pixel, (W, H))."""
+    path = Path(path)
+    if not path.is_file():
+        raise SketchError(f"{path}: no such file")
+    w, h, alpha = _image_size(path)
+    if max(w, h) > MAX_SIDE:
+        raise SketchError(f"{path}: image is {w}x{h} px; the largest side allowed is {MAX_SIDE} px")
+    if min(w, h) < 16:
+        raise SketchError(f"{path}: image is only {w}x{h} px")
+    reduce = 1
+    while reduce < 8 and max(w, h) / (reduce * 2) >= work_side:
+        reduce *= 2
+    flag = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
+            8: cv2.IMREAD_REDUCED_COLOR_8}[reduce]
+    if alpha:
+        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        img = None if raw is None else _composite_on_white(raw)
+    else:
+        img = cv2.imread(str(path), flag)
+    if img is None:
+        raise SketchError(f"{path}: cannot decode the image")
+    # cv2 applies the EXIF orientation; the original frame is the decoded one at full size.
+    if (img.shape[1] > img.shape[0]) != (w > h) and w != h:
+        w, h = h, w
+    if max(img.shape[:2]) > work_side:
+        f = work_side / max(img.shape[:2])
+        img = cv2.resize(img, (max(1, round(img.shape[1] * f)), max(1, round(img.shape[0] * f))),
+                         interpolation=cv2.INTER_AREA)
+    return img, w / img.shape[1], (w, h)
+
+
+def _composite_on_white(raw: np.ndarray) -> np.ndarray:
+    """Any decoded image (grey, BGR, BGRA, 16-bit) -> BGR uint8, transparent areas white."""
+    if raw.dtype != np.uint8:
+        raw = (raw.astype(np.float32) * (255.0 / np.iinfo(raw.dtype).max)).astype(np.uint8)
+    if raw.ndim == 2:
+        return cv2.cvtColor(raw, cv2.COLOR_GRAY2BGR)
+    if raw.shape[2] == 4:
+        a = raw[..., 3:4].astype(np.float32) / 255.0
+        return (raw[..., :3].astype(np.float32) * a + 255.0 * (1 - a)).astype(np.uint8)
+    if raw.shape[2] == 2:
+        g = raw[..., :1].astype(np.float32)
+        a = raw[..., 1:2].astype(np.float32) / 255.0
+        return np.repeat(g * a + 255.0 * (1 - a), 3, axis=2).astype(np.uint8)
+    return raw[..., :3]
+
+
+# ----------------------------------------------------------------------------------------------- ink maps
+
+
+def _square(k: int) -> np.ndarray:
+    """A k x k structuring element (square kernels are separable, hence fast at any size)."""
+    return np.ones((int(k), int(k)), np.uint8)
+
+
+def normalise_light(bgr: np.ndarray) -> np.ndarray:
+    """Divide by the paper's brightness, estimated per channel by a large grey dilation at low resolution.
+
+    The dilation window (a sixth of the page) is wider than any block, so a block's light fill is not taken
+    for paper; the result is float32 with paper ~ 1 and the paper's tint removed (a white balance).
+    """
+    h, w = bgr.shape[:2]
+    f = 96.0 / max(h, w)
+    small = cv2.resize(bgr, (max(8, round(w * f)), max(8, round(h * f))), interpolation=cv2.INTER_AREA)
+    k = max(3, int(round(max(small.shape[:2]) / 6)) | 1)
+    bg = cv2.dilate(small, _square(k))
+    bg = cv2.GaussianBlur(bg.astype(np.float32), (0, 0), k / 2)
+    bg = cv2.resize(bg, (w, h), interpolation=cv2.INTER_LINEAR)
+    return np.clip(bgr.astype(np.float32) / np.maximum(bg, 8.0), 0.0, 1.0)
+
+
+def ink_score(norm: np.ndarray) -> np.ndarray:
+    """1 - min(B, G, R): 0 on paper, high for dark ink and for saturated colour alike."""
+    return 1.0 - norm.min(axis=2)
+
+
+def _otsu(values: np.ndarray) -> float:
+    """Otsu threshold of values in [0, 1]."""
+    hist, edges = np.histogram(values, bins=128, range=(0.0, 1.0))
+    p = hist.astype(float) / max(1, hist.sum())
+    omega = np.cumsum(p)
+    mu = np.cumsum(p * (edges[:-1] + edges[1:]) / 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sigma_b = (mu[-1] * omega - mu) ** 2 / (omega * (1 - omega))
+    sigma_b = np.nan_to_num(sigma_b)
+    return float(edges[int(np.argmax(sigma_b)) + 1])
+
+
+def stroke_width(mask: np.ndarray) -> float:
+    """Typical stroke width of a binary mask: twice the distance transform along the strokes' ridges."""
+    dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
+    ridge = (dist >= cv2.dilate(dist, np.ones((3, 3), np.uint8))) & (dist > 0)
+    if not ridge.any():
+        return 1.0
+    return max(1.0, 2.0 * float(np.median(dist[ridge])) - 1.0)
+
+
+@dataclass
+class Ink:
+    """The ink maps of one (deskewed) working image."""
+
+    mask: np.ndarray  # uint8 0/1
+    top: np.ndarray  # white top-hat of the smoothed ink score
+    floor: float  # the top-hat value above which a pixel can be ink
+    sw: float  # typical stroke width, pixels
+    level: float  # typical ink score of the strokes
+
+
+def ink_mask(score: np.ndarray) -> Ink:
+    """Thin strokes that stand out from their surroundings.
+
+    A white top-hat wider than the strokes removes flat regions (fills, shading). The threshold is local:
+    a fraction of the strongest top-hat value within a couple of stroke widths, so a light (yellow, pencil)
+    stroke counts as fully as a black one, while a light fill next to its own dark outline does not; a floor
+    above the paper's top-hat noise keeps bare paper out.
+    """
+    score = cv2.GaussianBlur(score, (0, 0), 0.8)  # paper grain and sensor noise
+    strong = score[score > 0.08]
+    if strong.size < 20:
+        raise SketchError("empty page: no drawing found")
+    rough = _drop_specks((score >= float(np.clip(_otsu(strong), 0.15, 0.6))).astype(np.uint8), 2.0) > 0
+    if rough.sum() < 20:
+        raise SketchError("empty page: no drawing found")
+    sw = stroke_width(rough)
+    level = float(np.percentile(score[rough], 75))
+    k = int(round(3 * sw + 3)) | 1
+    top = cv2.morphologyEx(score, cv2.MORPH_TOPHAT, _square(k))
+    kl = int(round(4 * sw + 3)) | 1
+    local = cv2.dilate(top, _square(kl))
+    # Noise floor from the top-hat itself (it is ~0 on paper, whatever the light did to the page).
+    sub = top[::3, ::3]  # robust statistics need no more
+    med = float(np.median(sub))
+    floor = max(0.06, med + 12 * 1.4826 * float(np.median(np.abs(sub - med))))
+    mask = ((top >= floor) & (top >= LOCAL_REL * local)).astype(np.uint8)
+    return Ink(_drop_specks(mask, sw), top, floor, sw, level)
+
+
+def _drop_specks(mask: np.ndarray, sw: float) -> np.ndarray:
+    """Remove ink components smaller than a few stroke-width squares (paper noise, JPEG speckle)."""
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= max(4.0, 3.0 * sw * sw)
+    keep[0] = False
+    return keep[lab].astype(np.uint8)
+
+
+# ----------------------------------------------------------------------------------------------- deskew
+
+
+def dominant_angle(score: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
+    """(angle in degrees, strength in 0..1) of the strokes' dominant direction modulo 90 degrees.
+
+    Gradient orientations phi are averaged as exp(4 i phi), so horizontal and vertical strokes agree; the
+    angle is how far the page's axes are turned (positive = counter-clockwise as seen on screen).
+    """
+    g = cv2.GaussianBlur(score, (0, 0), 1.0)
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+    near = cv2.dilate(mask, np.ones((3, 3), np.uint8)).astype(bool)
+    gx, gy = gx[near], gy[near]
+    w = gx * gx + gy * gy
+    if w.sum() <= 0:
+        return 0.0, 0.0
+    phi = np.arctan2(gy, gx)
+    c, s = float((w * np.cos(4 * phi)).sum()), float((w * np.sin(4 * phi)).sum())
+    strength = math.hypot(c, s) / float(w.sum())
+    # Image y points down, so a counter-clockwise page turn shows as a negative image-frame angle.
+    return -math.degrees(math.atan2(s, c) / 4), strength
+
+
+def estimate_rotation(norm: np.ndarray) -> tuple[float, float]:
+    """(page rotation in degrees, stroke width in pixels of ``norm``); the rotation is 0 when none is
+    measurable or it is outside +-MAX_DESKEW_DEG.
+
+    Measured at up to ~600 px (enough for an angle) in two steps: gradient orientations on a pixel grid lean
+    towards the axes, so the first estimate falls a few per cent short; the residual measured on the turned
+    image is added.
+    """
+    f = min(1.0, 600.0 / max(norm.shape[:2]))
+    small = norm if f == 1.0 else cv2.resize(norm, None, fx=f, fy=f, interpolation=cv2.INTER_AREA)
+    try:
+        score = ink_score(small)
+        ink = ink_mask(score)
+    except SketchError:
+        return 0.0, 1.0
+    sw = ink.sw / f
+    angle, strength = dominant_angle(score, ink.mask)
+    if not (MIN_DESKEW_DEG <= abs(angle) <= MAX_DESKEW_DEG and strength >= 0.1):
+        return 0.0, sw
+    centre = ((small.shape[1] - 1) / 2, (small.shape[0] - 1) / 2)
+    turned = cv2.warpAffine(small, _rotation(angle, centre), (small.shape[1], small.shape[0]),
+                            flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    score = ink_score(turned)
+    try:
+        residual, _ = dominant_angle(score, ink_mask(score).mask)
+    except SketchError:
+        residual = 0.0
+    return (angle + residual if abs(angle + residual) <= MAX_DESKEW_DEG else angle), sw
+
+
+def _rotation(angle_deg: float, centre: tuple[float, float]) -> np.ndarray:
+    """2x3 affine matrix that turns the image by -angle about centre (undoing a page turn of +angle)."""
+    return cv2.getRotationMatrix2D(centre, -angle_deg, 1.0)
+
+
+# ----------------------------------------------------------------------------------------------- ruled lines
+
+
+def remove_ruled_lines(ink: Ink, score: np.ndarray, norm: np.ndarray) -> tuple[np.ndarray, int]:
+    """Erase lined-paper rules from the ink mask; returns (mask, number of rules removed).
+
+    A rule is a thin line present along most of a row (the row's median top-hat is ink), reaching into both
+    margins, and either one of a family of >= 3 evenly spaced such lines or a lone vertical one (a margin
+    rule) fainter than the drawing. Only the rule's own ink goes: a pixel on it survives when it is clearly stronger or of
+    another colour (a block edge drawn along it, a stroke crossing it). Vertical rules likewise.
+    """
+    removed = 0
+    out = ink.mask.copy()
+    ink_rgb = None
+    band = int(max(5, round(1.5 * ink.sw))) | 1  # tolerates a residual slope of ~0.5 degrees
+    for axis in (0, 1):  # 0: horizontal rules, 1: vertical rules
+        m = np.ascontiguousarray(out if axis == 0 else out.T)
+        t = ink.top if axis == 0 else ink.top.T
+        s = score if axis == 0 else score.T
+        h, w = m.shape
+        tb = cv2.dilate(t, np.ones((band, 1), np.uint8))  # tolerate a little residual slope
+        edge = max(3, int(0.12 * w))
+        lo = 0.4 * ink.floor  # a faint rule may dip under the ink floor in places; paper stays far below
+        on_row = ((np.median(tb, axis=1) >= lo) & (np.median(tb[:, :edge], axis=1) >= lo)
+                  & (np.median(tb[:, -edge:], axis=1) >= lo))
+        if not on_row.any():
+            continue
+        idx = np.flatnonzero(on_row)
+        thin = band + 2 * max(2.0, ink.sw) + 2  # rows a thin line covers after the band dilation
+        groups = [g for g in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if len(g) <= thin]
+        if not groups:
+            continue
+        family = False
+        if len(groups) >= 3:
+            gaps = np.diff([g.mean() for g in groups])
+            family = (np.abs(gaps - np.median(gaps)) <= 0.2 * np.median(gaps) + 1).mean() >= 0.6
+        spans = [slice(max(0, g[0] - band // 2), min(h, g[-1] + band // 2 + 1)) for g in groups]
+        # The rules are one pen: their level and colour come from the faintest part of every rule (block
+        # ink along a rule is stronger, and may cover most of one rule but not all of them). Both are taken
+        # relative to the local background (top-hat; colour divided by the local paper or fill colour), so a
+        # rule seen through a block's translucent fill still reads as the rule.
+        if ink_rgb is None:
+            k = int(round(3 * ink.sw + 3)) | 1
+            local_bg = cv2.morphologyEx(norm, cv2.MORPH_CLOSE, _square(k))
+            ink_rgb = np.clip(norm / np.maximum(local_bg, 1e-3), 0.0, 1.0)
+        col = ink_rgb if axis == 0 else ink_rgb.transpose(1, 0, 2)
+        levels, colours = [], []
+        for rows in spans:
+            on = m[rows] > 0
+            if on.sum() >= 10:
+                tv = t[rows][on]
+                faint = tv <= np.percentile(tv, 25)
+                levels.append(float(np.median(tv[faint])))
+                colours.append(np.median(col[rows][on][faint], axis=0))
+        if not levels:
+            continue
+        rule_level = float(np.median(levels))
+        if not family and (axis == 0 or rule_level > 0.6 * ink.level):
+            continue  # a lone horizontal line (a ground line) or one as strong as the drawing: no rule
+        rule_col = np.median(np.array(colours), axis=0)
+        for rows in spans:
+            d = np.abs(col[rows] - rule_col).max(axis=2)
+            same = (t[rows] <= rule_level + max(0.05, 0.5 * rule_level)) & (d <= 0.12)
+            m[rows][same & (m[rows] > 0)] = 0
+            removed += 1
+        out = m if axis == 0 else np.ascontiguousarray(m.T)
+    return out, removed
+
+
+# ----------------------------------------------------------------------------------------------- holes
+
+
+@dataclass
+class _Hole:
+    level: int
+    label: int
+    interior: np.ndarray  # [x0, y0, x1, y1] interior extent (pixel centres, inclusive), working frame
+    area: float
+    rect_iou: float
+    bbox: tuple[int, int, int, int]  # x, y, w, h of the component
+    roi: np.ndarray  # the hole (islands filled) inside bbox
+    drawn: float = 1.0  # fraction of its outline that is drawn ink rather than bridged by gap closing
+
+
+def _holes(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Labels and stats of the background components that do not touch the image border."""
+    bg = (mask == 0).astype(np.uint8)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(bg, connectivity=4)
+    x, y, w, h = (stats[:, i] for i in range(4))
+    H, W = mask.shape
+    inner = (x > 0) & (y > 0) & (x + w < W) & (y + h < H)
+    inner[0] = False  # label 0 is the ink
+    stats = stats.copy()
+    stats[~inner, cv2.CC_STAT_AREA] = 0  # mark border-touching regions as "outside"
+    return lab, stats
+
+
+def _measure(lab: np.ndarray, stats: np.ndarray, label: int, level: int) -> _Hole:
+    """Robust interior box and rectangularity of one hole (its enclosed islands count as inside)."""
+    x, y, w, h, _ = stats[label]
+    roi = (lab[y : y + h, x : x + w] == label).astype(np.uint8)
+    cnts, _ = cv2.findContours(roi, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    filled = np.zeros_like(roi)
+    cv2.drawContours(filled, cnts, -1, 1, thickness=-1)
+    area = float(filled.sum())
+    cols, rows = filled.sum(axis=0), filled.sum(axis=1)
+    cx0, cx1 = _main_run(cols)
+    ry0, ry1 = _main_run(rows)
+    box_area = (cx1 - cx0 + 1) * (ry1 - ry0 + 1)
+    inter = float(filled[ry0 : ry1 + 1, cx0 : cx1 + 1].sum())
+    iou = inter / (area + box_area - inter)
+    return _Hole(level, label, np.array([x + cx0, y + ry0, x + cx1, y + ry1], float), area, iou, (x, y, w, h),
+                 filled)
+
+
+def _main_run(counts: np.ndarray) -> tuple[int, int]:
+    """The contiguous run of indices with counts >= half the typical count, around the peak."""
+    thr = 0.5 * np.percentile(counts[counts > 0], 90)
+    on = counts >= thr
+    peak = int(np.argmax(counts))
+    lo = peak
+    while lo > 0 and on[lo - 1]:
+        lo -= 1
+    hi = peak
+    while hi < len(on) - 1 and on[hi + 1]:
+        hi += 1
+    return lo, hi
+
+
+def _candidate_holes(mask: np.ndarray, k: int, level: int, min_long: float, sw: float):
+    """Holes at one gap-closing size k.
+
+    Returns (labels, areas per label, {label: hole}) where the dict holds the holes that look like block
+    interiors: big enough, rectangular, and (when gaps had to be closed) with each side mostly drawn.
+    """
+    m = mask
+    if k >= 2:
+        m = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _square(k))
+    lab, stats = _holes(m)
+    areas = stats[:, cv2.CC_STAT_AREA]
+    ok = (areas >= 2 * min_long) & (np.maximum(stats[:, 2], stats[:, 3]) >= min_long)
+    holes = {}
+    for label in np.flatnonzero(ok):
+        hole = _measure(lab, stats, int(label), level)
+        iw, ih = hole.interior[2] - hole.interior[0] + 1, hole.interior[3] - hole.interior[1] + 1
+        if max(iw, ih) < min_long or not _rectangular(hole, iw, ih, sw):
+            continue
+        if k >= 2:
+            hole.drawn = float(side_coverage(mask, hole.interior, k, sw).min())
+            if hole.drawn < MIN_SIDE_DRAWN:
+                continue
+        holes[int(label)] = hole
+    return lab, areas, holes
+
+
+def _rectangular(hole: _Hole, iw: float, ih: float, sw: float) -> bool:
+    """Whether a hole is box-shaped: IoU with its robust box, or for a thin, long hole (a board drawn only a
+    few stroke widths tall) a mean edge deviation of at most half a stroke width."""
+    if hole.rect_iou >= MIN_RECT_IOU:
+        return True
+    if max(iw, ih) < 3 * min(iw, ih) or hole.rect_iou < 0.5:
+        return False
+    box_area = iw * ih
+    inter = hole.rect_iou * (hole.area + box_area) / (1 + hole.rect_iou)
+    dev = (hole.area + box_area - 2 * inter) / (2 * (iw + ih))
+    return dev <= max(1.0, 0.5 * sw)
+
+
+def side_coverage(mask: np.ndarray, interior: np.ndarray, k: int, sw: float) -> np.ndarray:
+    """For the left, right, top and bottom side of an interior box: the fraction of the side along which
+    drawn ink (before gap closing) lies just outside the box. Gap closing moves a hole's edge inward by up
+    to k/2, hence the band."""
+    H, W = mask.shape
+    x0, y0, x1, y1 = (int(round(v)) for v in interior)
+    out, inn = int(math.ceil(sw + 2)), int(math.ceil(k / 2 + 1))
+    cov = np.zeros(4)
+    # (band of rows/cols, span along the side, axis to reduce over)
+    bands = [
+        (mask[y0 : y1 + 1, max(0, x0 - out) : min(W, x0 + inn)], 1),
+        (mask[y0 : y1 + 1, max(0, x1 - inn + 1) : min(W, x1 + out + 1)], 1),
+        (mask[max(0, y0 - out) : min(H, y0 + inn), x0 : x1 + 1], 0),
+        (mask[max(0, y1 - inn + 1) : min(H, y1 + out + 1), x0 : x1 + 1], 0),
+    ]
+    for i, (band, axis) in enumerate(bands):
+        cov[i] = band.any(axis=axis).mean() if band.size else 0.0
+    return cov
+
+
+def find_block_holes(mask: np.ndarray, sw: float, image_size: float) -> list[_Hole]:
+    """Block interiors over several gap-closing sizes.
+
+    The finest level's geometry wins. A coarser level (a) follows each chosen hole into the component it
+    shrinks to, (b) splits a chosen hole when it falls apart into >= 2 valid holes (two blocks joined through
+    a gap in their shared edge), and (c) adds valid holes that lie outside every chosen hole's descendants
+    (outlines that only close once a gap is bridged, or blocks cut out of a region that was closed but not
+    box-shaped).
+    """
+    min_long = max(6.0, MIN_LONG_STROKES * sw)
+    ks = sorted({max(0, int(round(f * image_size))) | (1 if f > 0 else 0) for f in CLOSE_LEVELS})
+    chosen: list[tuple[_Hole, int | None]] = []  # (representative hole, its component at the current level)
+    owned: set[int] = set()  # components at the current level that descend from a chosen hole
+    prev_lab = None
+    for level, k in enumerate(ks):
+        lab, areas, holes = _candidate_holes(mask, k, level, min_long, sw)
+        if prev_lab is None:
+            chosen = [(h, h.label) for h in holes.values()]
+            owned = set(holes)
+            prev_lab, prev_areas = lab, areas
+            continue
+        # Each component's parent: the previous level's component containing it (closing only adds ink).
+        # All pixels of a component share one parent, so the mean parent label over it is that label.
+        flat = lab.ravel()
+        count = np.bincount(flat, minlength=len(areas))
+        parent_of = np.rint(np.bincount(flat, weights=prev_lab.ravel(), minlength=len(areas))
+                            / np.maximum(count, 1)).astype(int)
+        parent = dict(enumerate(parent_of.tolist()))
+        kids_of: dict[int, list[int]] = {}
+        for l in np.flatnonzero(areas > 0).tolist():
+            kids_of.setdefault(parent[l], []).append(l)
+        nxt: list[tuple[_Hole, int | None]] = []
+        for rep, cur in chosen:
+            kids = kids_of.get(cur, []) if cur is not None else []
+            valid = [holes[l] for l in kids if l in holes]
+            if (len(valid) >= 2 and sum(h.area for h in valid) >= 0.6 * rep.area
+                    and min(h.drawn for h in valid) >= MIN_SPLIT_DRAWN):
+                nxt.extend((h, h.label) for h in valid)  # several blocks joined through a gap
+            else:
+                nxt.append((rep, max(kids, key=lambda l: areas[l]) if kids else None))
+        new_owned = {l for p in owned for l in kids_of.get(p, [])}
+        for l, h in holes.items():
+            p = parent[l]
+            if p in owned:
+                continue
+            # Inside a region that was already closed (but no block) only a real split counts: closing
+            # squares off any hole, and must not turn a circle or a letter into a box.
+            if prev_areas[p] > 0 and areas[l] > 0.7 * prev_areas[p] and sum(c in holes for c in kids_of[p]) < 2:
+                continue
+            nxt.append((h, l))  # an outline that closed only at this gap size
+            new_owned.add(l)
+        chosen, owned, prev_lab, prev_areas = nxt, new_owned, lab, areas
+    return [h for h, _ in chosen]
+
+
+def _holes_in_drawing(mask: np.ndarray, sw: float) -> list[_Hole]:
+    """find_block_holes on the drawing's bounding box (plus room for the largest gap closing), for speed;
+    closing sizes stay relative to the whole image."""
+    image_size = math.sqrt(mask.shape[0] * mask.shape[1])
+    ys, xs = np.nonzero(mask)
+    if ys.size == 0:
+        return []
+    pad = int(max(CLOSE_LEVELS) * image_size) + 4
+    x0, y0 = max(0, xs.min() - pad), max(0, ys.min() - pad)
+    x1, y1 = min(mask.shape[1], xs.max() + pad + 1), min(mask.shape[0], ys.max() + pad + 1)
+    holes = find_block_holes(np.ascontiguousarray(mask[y0:y1, x0:x1]), sw, image_size)
+    for h in holes:
+        h.interior = h.interior + np.array([x0, y0, x0, y0], float)
+        h.bbox = (h.bbox[0] + x0, h.bbox[1] + y0, h.bbox[2], h.bbox[3])
+    return holes
+
+
+# ----------------------------------------------------------------------------------------------- per box
+
+
+def _box_strokes(mask: np.ndarray, dist: np.ndarray, score: np.ndarray, interior: np.ndarray, sw: float):
+    """Pixels of the outline around an interior box: (ring mask in the ROI, ROI offset, local stroke width)."""
+    H, W = mask.shape
+    pad = int(math.ceil(2 * sw + 3))
+    x0, y0, x1, y1 = interior.astype(int)
+    X0, Y0, X1, Y1 = max(0, x0 - pad), max(0, y0 - pad), min(W, x1 + pad + 1), min(H, y1 + pad + 1)
+    inside = np.zeros((Y1 - Y0, X1 - X0), bool)
+    inside[y0 - Y0 : y1 - Y0 + 1, x0 - X0 : x1 - X0 + 1] = True
+    ring = ~inside & (mask[Y0:Y1, X0:X1] > 0)
+    d = dist[Y0:Y1, X0:X1][ring]
+    local_sw = 2.0 * float(np.percentile(d, 90)) - 1.0 if d.size >= 10 else sw
+    return ring, (X0, Y0), max(1.0, local_sw)
+
+
+def _outline_colour(norm: np.ndarray, score: np.ndarray, ring: np.ndarray, off: tuple[int, int],
+                    interior: np.ndarray, sides_shared: list[bool]) -> np.ndarray:
+    """The outline's colour in Lab: per side, the median of its strongest pixels (the pigment, not the
+    anti-aliased rim); then the medoid of the sides not shared with another block or the ground line (or
+    of all sides if every side is shared), so one side drawn over by a neighbour cannot decide it."""
+    X0, Y0 = off
+    h, w = ring.shape
+    yy, xx = np.mgrid[Y0 : Y0 + h, X0 : X0 + w]
+    x0, y0, x1, y1 = interior
+    side = np.argmax(np.stack([x0 - xx, xx - x1, y0 - yy, yy - y1]), axis=0)  # nearest interior edge
+    sc_roi = score[Y0 : Y0 + h, X0 : X0 + w]
+    px_roi = norm[Y0 : Y0 + h, X0 : X0 + w]
+    colours, own = [], []
+    for k in range(4):
+        sel = ring & (side == k)
+        if sel.sum() < 6:
+            continue
+        sc = sc_roi[sel]
+        core = px_roi[sel][sc >= np.percentile(sc, 50)]
+        lab = cv2.cvtColor(core.reshape(-1, 1, 3).astype(np.float32), cv2.COLOR_BGR2Lab).reshape(-1, 3)
+        colours.append(np.median(lab, axis=0))
+        own.append(not sides_shared[k])
+    if not colours:
+        return np.array([50.0, 0.0, 0.0])
+    cand = np.array([c for c, o in zip(colours, own) if o] or colours)
+    dist = np.linalg.norm(cand[:, None, :] - cand[None, :, :], axis=2).sum(axis=1)
+    chroma = np.hypot(cand[:, 1], cand[:, 2])
+    return cand[np.lexsort((-chroma, np.round(dist, 1)))[0]]
+
+
+def _shared_sides(boxes: np.ndarray, tol: np.ndarray) -> list[list[bool]]:
+    """For each box: whether its left, right, top, bottom side lies on another box's opposite side."""
+    out = []
+    for i, b in enumerate(boxes):
+        flags = [False] * 4
+        for j, c in enumerate(boxes):
+            if i == j:
+                continue
+            t = max(tol[i], tol[j])
+            yov = min(b[3], c[3]) - max(b[1], c[1]) > 0.3 * min(b[3] - b[1], c[3] - c[1])
+            xov = min(b[2], c[2]) - max(b[0], c[0]) > 0.3 * min(b[2] - b[0], c[2] - c[0])
+            flags[0] |= yov and abs(b[0] - c[2]) <= t
+            flags[1] |= yov and abs(b[2] - c[0]) <= t
+            flags[2] |= xov and abs(b[1] - c[3]) <= t
+            flags[3] |= xov and abs(b[3] - c[1]) <= t
+        out.append(flags)
+    return out
+
+
+def lab_to_hex(lab: np.ndarray) -> str:
+    bgr = cv2.cvtColor(np.asarray(lab, np.float32).reshape(1, 1, 3), cv2.COLOR_Lab2BGR).reshape(3)
+    r, g, b = (int(round(float(np.clip(v, 0, 1)) * 255)) for v in bgr[::-1])
+    return f"#{r:02x}{g:02x}{b:02x}"
+
+
+# ----------------------------------------------------------------------------------------------- ground line
+
+
+def find_ground_line(mask: np.ndarray, boxes: np.ndarray, sw: float) -> float | None:
+    """y of a drawn ground line: a long, roughly horizontal stroke at the structure's bottom that reaches
+    past its sides. Short horizontal runs are joined along a band a few stroke widths tall, so a wobbly or
+    slightly sloping line still counts."""
+    if len(boxes) == 0:
+        return None
+    x_lo, x_hi = boxes[:, 0].min(), boxes[:, 2].max()
+    width = x_hi - x_lo
+    seg = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((1, max(5, int(0.06 * width))), np.uint8))
+    band = int(2 * sw + 3) | 1
+    joined = cv2.morphologyEx(seg, cv2.MORPH_CLOSE, np.ones((band, max(5, int(0.05 * width))), np.uint8))
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(joined, connectivity=8)
+    bottom = boxes[:, 3].max()
+    reach = 3 * sw + 0.05 * (boxes[:, 3] - boxes[:, 1]).max()
+    best = None
+    for i in range(1, n):
+        x, y, w, h, _ = stats[i]
+        if w < 0.6 * width or h > 3 * band + 0.03 * width:
+            continue
+        rows = np.flatnonzero(seg[y : y + h, x : x + w].any(axis=1))
+        yc = y + float(np.median(np.nonzero(seg[y : y + h, x : x + w])[0])) if rows.size else y + h / 2
+        if abs(yc - bottom) > reach:
+            continue
+        if max(x_lo - x, x + w - 1 - x_hi) >= 2 * sw:
+            best = yc if best is None else max(best, yc)
+    return best
+
+
+def _interior_fill(score: np.ndarray, far: np.ndarray, interior: np.ndarray) -> float:
+    """Median ink score inside a box, away from the strokes (0 = bare paper)."""
+    x0, y0, x1, y1 = interior.astype(int)
+    sc = score[y0 : y1 + 1, x0 : x1 + 1]
+    sel = far[y0 : y1 + 1, x0 : x1 + 1]
+    return float(np.median(sc[sel])) if sel.sum() >= 4 else float(np.median(sc))
+
+
+def _resolve_strips(
+    boxes: np.ndarray, fills: np.ndarray, strokes: np.ndarray, filled: bool, tol: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Thin strips along blocks: an edge drawn twice, or the sliver where rough neighbours overlap or
+    nearly touch.
+
+    A strip is thin (its interior under 1.5 of its stroke widths, and thinner than 0.6 of the block beside
+    it) and lies along a block's side (one block or several side by side covering >= 80 % of it). In a filled
+    sketch a filled strip between exactly two blocks whose ends line up with its own is their overlap: each
+    neighbour is extended across it (its real edge is the strip's far side) and the strip goes. Any other
+    strip is only flagged: whether it is a gap or a thin block (a plank on a crate) depends on the library.
+    Returns (boxes, keep, strip).
+    """
+    boxes = boxes.copy()
+    keep = np.ones(len(boxes), bool)
+    strip = np.zeros(len(boxes), bool)
+    ref_fill = float(np.median(fills)) if len(fills) else 0.0
+    for axis in (0, 1):  # 0: a vertical strip beside blocks on its left/right; 1: a horizontal strip
+        lo, hi, plo, phi = (0, 2, 1, 3) if axis == 0 else (1, 3, 0, 2)
+        for s in range(len(boxes)):
+            S = boxes[s]
+            t, plen = S[hi] - S[lo], S[phi] - S[plo]
+            if not keep[s] or strip[s] or t - strokes[s] >= 1.5 * strokes[s]:
+                continue
+            before, after = [], []
+            for j in np.flatnonzero(keep & ~strip):
+                C = boxes[j]
+                if j == s or t >= 0.6 * (C[hi] - C[lo]) or min(S[phi], C[phi]) - max(S[plo], C[plo]) <= 0:
+                    continue
+                if abs(C[hi] - S[lo]) <= tol:
+                    before.append(j)
+                elif abs(C[lo] - S[hi]) <= tol:
+                    after.append(j)
+            cover_b = _covered(S[plo], S[phi], boxes[before][:, [plo, phi]]) >= 0.8 * plen
+            cover_a = _covered(S[plo], S[phi], boxes[after][:, [plo, phi]]) >= 0.8 * plen
+            if not (cover_b or cover_a):
+                continue
+            strip[s] = True
+            if cover_a and cover_b and len(before) == 1 and len(after) == 1 and filled and fills[s] >= 0.7 * ref_fill:
+                A, B = boxes[before[0]], boxes[after[0]]
+                if all(min(abs(S[e] - A[e]), abs(S[e] - B[e])) <= tol for e in (plo, phi)):
+                    A[hi], B[lo] = S[hi], S[lo]
+                    keep[s] = False
+    return boxes, keep, strip
+
+
+def _covered(a: float, b: float, spans: np.ndarray) -> float:
+    """Length of [a, b] covered by the union of spans (K, 2)."""
+    if len(spans) == 0:
+        return 0.0
+    sp = np.clip(spans, a, b)
+    sp = sp[np.argsort(sp[:, 0])]
+    total, end = 0.0, a
+    for s0, s1 in sp:
+        if s1 > end:
+            total += s1 - max(s0, end)
+            end = s1
+    return total
+
+
+def _ground_gaps(boxes: np.ndarray, ground_y: float, tol: float) -> np.ndarray:
+    """Holes that are the space between blocks standing on a drawn ground line, closed by it.
+
+    On the ground, side by side, pillars and the gaps between them form a chain of touching holes in which
+    gaps and blocks alternate (two gaps side by side would be one hole) and the chain's ends are blocks.
+    A gap is bounded left and right by holes about as tall and from above by a block covering most of it;
+    it is *spanned* when one block above reaches over both of its neighbours (the lintel of a bridge). Of
+    the two alternating readings of a chain, the one whose every gap is bounded like one and at least one
+    is spanned is taken (if both are, the one with more gaps: blocks and gaps alternating all along). A row of blocks with several blocks
+    on top spans nothing, so it stays blocks; a wall of three blocks under one lintel reads the same as a
+    two-pillar bridge, and the bridge is taken.
+    """
+    gap = np.zeros(len(boxes), bool)
+    on = np.flatnonzero(np.abs(boxes[:, 3] - ground_y) <= tol)
+    on = on[np.argsort(boxes[on, 0])]
+    chains: list[list[int]] = []
+    for i in on:
+        if chains and abs(boxes[i, 0] - boxes[chains[-1][-1], 2]) <= tol:
+            chains[-1].append(int(i))
+        else:
+            chains.append([int(i)])
+
+    def overlap_x(a: np.ndarray, b: np.ndarray) -> float:
+        return min(a[2], b[2]) - max(a[0], b[0])
+
+    def bounded_spanned(chain: list[int], pos: int) -> tuple[bool, bool]:
+        prev, cur, nxt = (boxes[chain[pos + d]] for d in (-1, 0, 1))
+        h, w = cur[3] - cur[1], cur[2] - cur[0]
+        tall = prev[3] - max(prev[1], cur[1]) >= 0.8 * h and nxt[3] - max(nxt[1], cur[1]) >= 0.8 * h
+        above = [b for b in boxes if abs(b[3] - cur[1]) <= tol and overlap_x(b, cur) >= 0.5 * w]
+        spanned = any(overlap_x(b, prev) > tol and overlap_x(b, nxt) > tol for b in above)
+        return tall and bool(above), tall and spanned
+
+    for chain in chains:
+        best, best_key = None, (0, 0)
+        for parity in (1, 2):
+            positions = list(range(parity, len(chain) - 1, 2))
+            flags = [bounded_spanned(chain, p) for p in positions]
+            key = (len(positions), sum(sp for _, sp in flags))
+            if positions and all(b for b, _ in flags) and key[1] > 0 and key > best_key:
+                best, best_key = positions, key
+        for p in best or []:
+            gap[chain[p]] = True
+    return gap
+
+
+# ----------------------------------------------------------------------------------------------- main
+
+
+def detect_boxes(path: str | Path) -> RasterResult:
+    """Read an image and return its block outlines (see the module docstring)."""
+    path = Path(path)
+    bgr, f, (W, H) = load_image(path)
+    norm = normalise_light(bgr)
+    # Deskew about the image centre: the exact inverse of a sheet turned about it.
+    angle, sw0 = estimate_rotation(norm)
+    if sw0 > MAX_WORK_STROKE and max(bgr.shape[:2]) > MIN_WORK_SIDE:
+        # Thick strokes carry no detail a coarser image lacks: work where they are ~WORK_STROKE px wide.
+        g = max(WORK_STROKE / sw0, MIN_WORK_SIDE / max(bgr.shape[:2]))
+        bgr = cv2.resize(bgr, None, fx=g, fy=g, interpolation=cv2.INTER_AREA)
+        norm = cv2.resize(norm, (bgr.shape[1], bgr.shape[0]), interpolation=cv2.INTER_AREA)
+        f = W / bgr.shape[1]
+    if angle:
+        centre = ((bgr.shape[1] - 1) / 2, (bgr.shape[0] - 1) / 2)
+        norm = cv2.warpAffine(norm, _rotation(angle, centre), (bgr.shape[1], bgr.shape[0]),
+                              flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    score = ink_score(norm)
+    try:
+        ink = ink_mask(score)
+    except SketchError as exc:
+        raise SketchError(f"{path}: {exc}") from None
+    if not ink.mask.any():
+        raise SketchError(f"{path}: empty page: no drawing found")
+
+    mask, n_rules = remove_ruled_lines(ink, score, norm)
+    sw, level = ink.sw, ink.level
+    holes = _holes_in_drawing(mask, sw)
+    if not holes:
+        raise SketchError(f"{path}: no closed block outline found (draw each block as a closed rectangle)")
+
+    dist = cv2.distanceTransform(mask, cv2.DIST_L2, 3)
+    interiors = np.array([h.interior for h in holes])
+    areas = np.array([h.area for h in holes])
+    strokes = []
+    for h in holes:
+        _, _, lsw = _box_strokes(mask, dist, score, h.interior, sw)
+        strokes.append(min(lsw, 3 * sw))
+    strokes = np.array(strokes)
+    half = 0.5 + strokes / 2
+    boxes = np.column_stack([interiors[:, 0] - half, interiors[:, 1] - half,
+                             interiors[:, 2] + half, interiors[:, 3] + half])
+    # Interior fill (0 = paper): filled sketches tell blocks from enclosed gaps by it.
+    far = cv2.distanceTransform(1 - mask, cv2.DIST_L2, 3) >= 0.5 * sw + 1.5  # away from strokes' soft edges
+    fills = np.array([_interior_fill(score, far, b) for b in interiors])
+
+    keep = areas >= MIN_AREA_REL * areas.max()
+    filled = False
+    if keep.sum() >= 2:
+        ref = np.median(fills[keep])
+        filled = ref >= 0.06 and (fills[keep] >= 0.5 * ref).mean() >= 0.6
+        if filled:
+            keep &= fills >= 0.4 * ref
+    tol = 1.5 * np.median(strokes) + 2
+    ground = find_ground_line(mask, boxes[keep], sw)
+    idx = np.flatnonzero(keep)
+    # Strips: the ground line takes part as a very wide, thin pseudo-block.
+    ext, ext_fills = boxes[idx], fills[idx]
+    if ground is not None:
+        span = mask.shape[1]
+        ext = np.vstack([ext, [-span, ground, 2 * span, ground + span]])
+        ext_fills = np.append(ext_fills, np.median(ext_fills))
+    ext_strokes = np.append(strokes[idx], sw) if ground is not None else strokes[idx]
+    ext, strip_keep, is_strip = _resolve_strips(ext, ext_fills, ext_strokes, filled, tol)
+    boxes[idx] = ext[: len(idx)]
+    strips = np.zeros(len(boxes), bool)
+    strips[idx] = is_strip[: len(idx)]
+    idx = idx[strip_keep[: len(idx)]]
+    if ground is not None and len(idx) >= 3:
+        solid = idx[~strips[idx]]
+        idx = np.setdiff1d(idx, solid[_ground_gaps(boxes[solid], ground, tol)])
+    if len(idx) == 0:
+        raise SketchError(f"{path}: no closed block outline found (draw each block as a closed rectangle)")
+    boxes, interiors, strokes, fills = boxes[idx], interiors[idx], strokes[idx], fills[idx]
+    rect = np.array([holes[i].rect_iou for i in idx])
+    levels = [holes[i].level for i in idx]
+    strips = strips[idx]
+    drawn = [holes[i].drawn for i in idx]
+
+    shared = _shared_sides(boxes, np.full(len(boxes), tol))
+    if ground is not None:  # a bottom on the drawn ground line is drawn over by it
+        for b, sh in zip(boxes, shared):
+            sh[3] |= abs(b[3] - ground) <= tol
+    colours = []
+    for b, inter, s in zip(boxes, interiors, shared):
+        ring, off, _ = _box_strokes(mask, dist, score, inter, sw)
+        colours.append(_outline_colour(norm, score, ring, off, inter, s))
+    colours = np.array(colours)
+    chroma = np.hypot(colours[:, 1], colours[:, 2])
+    coloured = bool(np.median(chroma) >= 15.0)
+
+    # Working pixels (pixel centres at integers) -> original pixels.
+    out = boxes * f + (f - 1) / 2
+    result = [
+        RasterBox(o, c, lab_to_hex(c), float(s * f), float(r), float(fl), lv, dr, bool(st))
+        for o, c, s, r, fl, lv, dr, st in zip(out, colours, strokes, rect, fills, levels, drawn, strips)
+    ]
+    return RasterResult(
+        boxes=result,
+        coloured=coloured,
+        image_size=(W, H),
+        angle_deg=float(angle),
+        stroke_px=float(sw * f),
+        ground_y_px=None if ground is None else float(ground * f + (f - 1) / 2),
+        filled=bool(filled),
+        work_scale=float(f),
+        debug={"rules_removed": n_rules, "ink_level": level},
+    )

@@ -1,0 +1,249 @@
+"""Read a sketch file (raster image or vector box list) into a typed :class:`Sketch`, and draw detections.
+
+Frames of the result:
+
+* ``box_px``: for an image, pixels of the input image (x right, y down), axis-aligned in the *deskewed* frame,
+  i.e. the image turned about the centre of the drawing by the page rotation that was measured (0 for a
+  straight page), so the boxes lie over the drawing as well as a straight box can. For a vector file: the
+  file's own units, y down (a y-up file is flipped about the top of its highest box).
+* ``box_m`` = [x0, z0, x1, z1] in metres, z up: table (the lowest box bottom) at z = 0, x = 0 at the centre of
+  the structure's horizontal extent.
+* boxes are sorted bottom-to-top (by their bottom edge, rows within a quarter of the median box height
+  counting as one row) then left-to-right; ids are 0..N-1 in that order.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from stackitup_drake.blocks import BlockLibrary
+from stackitup_drake.errors import SketchError
+from stackitup_drake.sketch.block_types import TypeFit, assign_types, colour_distances, size_errors
+from stackitup_drake.sketch.model import Sketch, SketchBox
+from stackitup_drake.sketch.raster import RasterResult, detect_boxes
+from stackitup_drake.sketch.vector import VectorSketch, load_vector
+
+_IMAGE_MAGIC = (
+    b"\x89PNG", b"\xff\xd8\xff", b"GIF8", b"BM", b"II*\x00", b"MM\x00*", b"RIFF",
+)
+# A box smaller than this fraction of the smallest type (in both width and height at the fitted scale) and
+# matching no type is noise (a gap between blocks closed by stray strokes), not a block.
+_TOO_SMALL = 0.45
+# A strip between blocks is kept as a block when its size is within this log error (~30 %) of a type's.
+_STRIP_FITS = 0.26
+
+
+@dataclass
+class SketchReading:
+    """A read sketch plus how it was read (for reports and debugging)."""
+
+    sketch: Sketch
+    mode: str  # "colour", "shape", "mixed" or "given"
+    source: str  # "raster" or "vector"
+    angle_deg: float = 0.0
+    coloured: bool = False
+    outline_colours: list[str] = field(default_factory=list)
+    raster: RasterResult | None = None
+
+
+def sniff(path: Path) -> str:
+    """'raster' or 'vector' from the file's first bytes; SketchError for anything else."""
+    if not path.is_file():
+        raise SketchError(f"{path}: no such file")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64)
+    except OSError as exc:
+        raise SketchError(f"{path}: cannot read: {exc}") from None
+    if not head:
+        raise SketchError(f"{path}: the file is empty")
+    if head.startswith(_IMAGE_MAGIC):
+        return "raster"
+    text = head.lstrip(b"\xef\xbb\xbf \t\r\n")
+    if text[:1] in (b"{", b"["):
+        return "vector"
+    raise SketchError(f"{path}: not an image (PNG, JPEG, ...) or a vector sketch (JSON box list)")
+
+
+def read_sketch(path: str | Path, library: BlockLibrary | None = None) -> Sketch:
+    """Read a sketch file, raster or vector, into typed boxes in pixels and metres."""
+    return read_sketch_detailed(path, library).sketch
+
+
+def read_sketch_detailed(path: str | Path, library: BlockLibrary | None = None) -> SketchReading:
+    """:func:`read_sketch` plus the reading's mode, page rotation and outline colours."""
+    path = Path(path)
+    library = library or BlockLibrary.default()
+    if sniff(path) == "vector":
+        return _from_vector(load_vector(path, library), path, library)
+    return _from_raster(detect_boxes(path), path, library)
+
+
+def _from_raster(r: RasterResult, path: Path, library: BlockLibrary) -> SketchReading:
+    boxes = np.array([b.box_px for b in r.boxes], float)
+    colours = np.array([b.color_lab for b in r.boxes], float)
+    strip = np.array([b.strip for b in r.boxes], bool)
+    if strip.all():
+        strip[:] = False
+    keep = ~strip
+    fit = _assign(boxes[keep], colours[keep], library, path)
+    # A thin strip between blocks is a gap or an overlap unless it has the size of a block type.
+    if strip.any():
+        errors = size_errors(_wh(boxes[strip]), library, fit.scale)
+        if fit.mode != "shape":  # coloured: the strip must fit the type its colour names
+            d = colour_distances(colours[strip], library)
+            errors = np.where(d == d.min(axis=1, keepdims=True), errors, np.inf)
+        keep[np.flatnonzero(strip)[errors.min(axis=1) <= _STRIP_FITS]] = True
+        if keep.sum() > (~strip).sum():
+            fit = _assign(boxes[keep], colours[keep], library, path)
+    plausible = _plausible(boxes[keep], fit, library)
+    if not plausible.all():
+        keep[np.flatnonzero(keep)[~plausible]] = False
+        fit = _assign(boxes[keep], colours[keep], library, path)
+    kept = np.flatnonzero(keep)
+    sketch = build_sketch(boxes[kept], fit, str(path))
+    order = kept[_order(boxes[kept])]
+    return SketchReading(sketch, fit.mode, "raster", r.angle_deg, r.coloured,
+                         [r.boxes[i].color_hex for i in order], r)
+
+
+def _assign(boxes: np.ndarray, colours: np.ndarray, library: BlockLibrary, path: Path) -> TypeFit:
+    names = [f"the box at x {b[0]:.0f}-{b[2]:.0f}, y {b[1]:.0f}-{b[3]:.0f} px" for b in boxes]
+    return assign_types(_wh(boxes), colours, library, where=str(path), box_names=names)
+
+
+def _from_vector(v: VectorSketch, path: Path, library: BlockLibrary) -> SketchReading:
+    from stackitup_drake.sketch.block_types import fit_types
+
+    fit = fit_types(_wh(v.boxes), library, v.types, v.scale_prior)
+    if all(t is not None for t in v.types):
+        fit.confidence = np.ones(len(v.boxes))
+    elif any(t is not None for t in v.types):
+        fit.confidence = np.where([t is not None for t in v.types], 1.0, fit.confidence)
+        fit.mode = "mixed"
+    return SketchReading(build_sketch(v.boxes, fit, None), fit.mode, "vector")
+
+
+def _wh(boxes: np.ndarray) -> np.ndarray:
+    return np.column_stack([boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]])
+
+
+def _plausible(boxes: np.ndarray, fit: TypeFit, library: BlockLibrary) -> np.ndarray:
+    """Drop tiny boxes that fit no type (gaps closed by stray strokes); never drop every box."""
+    if len(boxes) < 2:
+        return np.ones(len(boxes), bool)
+    fs = library.sizes()[:, [0, 2]]
+    wh_m = _wh(boxes) * fit.scale
+    small = (wh_m[:, 0] < _TOO_SMALL * fs[:, 0].min()) & (wh_m[:, 1] < _TOO_SMALL * fs[:, 1].min())
+    if small.all():
+        return np.ones(len(boxes), bool)
+    return ~small
+
+
+def _order(boxes: np.ndarray) -> np.ndarray:
+    """Bottom-to-top (y down: larger bottom first) in rows, then left-to-right."""
+    if len(boxes) == 0:
+        return np.zeros(0, int)
+    tol = 0.25 * float(np.median(boxes[:, 3] - boxes[:, 1]))
+    by_bottom = np.argsort(-boxes[:, 3], kind="stable")
+    rows: list[list[int]] = []
+    for i in by_bottom:
+        if rows and boxes[rows[-1][0], 3] - boxes[i, 3] <= tol:
+            rows[-1].append(int(i))
+        else:
+            rows.append([int(i)])
+    return np.array([i for row in rows for i in sorted(row, key=lambda j: boxes[j, 0])], int)
+
+
+def build_sketch(boxes_px: np.ndarray, fit: TypeFit, image: str | None) -> Sketch:
+    """Typed boxes in pixels -> a Sketch with metric boxes (table at z = 0, x = 0 at the structure's centre)."""
+    boxes_px = np.asarray(boxes_px, float).reshape(-1, 4)
+    s = fit.scale
+    x_c = (boxes_px[:, 0].min() + boxes_px[:, 2].max()) / 2
+    y_table = boxes_px[:, 3].max()
+    order = _order(boxes_px)
+    out = []
+    for new_id, i in enumerate(order):
+        x0, y0, x1, y1 = boxes_px[i]
+        box_m = [s * (x0 - x_c), s * (y_table - y1), s * (x1 - x_c), s * (y_table - y0)]
+        out.append(SketchBox(new_id, fit.types[i], float(fit.confidence[i]), [float(v) for v in boxes_px[i]],
+                             [float(v) for v in box_m]))
+    return Sketch(image, float(s), out)
+
+
+# ----------------------------------------------------------------------------------------------- drawing
+
+_PALETTE = [(75, 25, 230), (49, 130, 245), (216, 99, 67), (117, 0, 0), (75, 180, 60), (180, 30, 145),
+            (230, 50, 240), (36, 99, 154), (25, 225, 255), (240, 240, 70), (0, 128, 128), (128, 0, 0)]
+
+
+def _type_colour(name: str, library: BlockLibrary | None) -> tuple[int, int, int]:
+    """BGR drawing colour for a type: the library's colour if known, else a stable palette entry."""
+    if library is not None and name in library:
+        r, g, b = library[name].rgb
+        return (b, g, r)
+    return _PALETTE[sum(name.encode()) % len(_PALETTE)]
+
+
+def write_detections_png(sketch: Sketch, image_path: str | Path | None, out_path: str | Path,
+                         library: BlockLibrary | None = None) -> None:
+    """Draw the sketch's boxes (outline, id, type, confidence) over the image, or on white for a vector
+    sketch, and write a PNG atomically. The picture is scaled to 800-1600 px on its long side to stay readable.
+    """
+    boxes = sketch.boxes_px()
+    if image_path is not None:
+        img = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
+        if img is None:
+            raise SketchError(f"{image_path}: cannot decode the image")
+        offset = np.zeros(2)
+    else:
+        lo = boxes[:, :2].min(axis=0) if len(boxes) else np.zeros(2)
+        hi = boxes[:, 2:].max(axis=0) if len(boxes) else np.ones(2)
+        span = float(max(hi - lo)) or 1.0
+        f0 = 800.0 / span
+        margin = 0.1 * span
+        offset = lo - margin
+        size = ((hi - lo + 2 * margin) * f0).astype(int) + 1
+        img = np.full((size[1], size[0], 3), 255, np.uint8)
+        boxes = (boxes - np.tile(offset, 2)) * f0
+    long_side = max(img.shape[:2])
+    f = 1.0 if 800 <= long_side <= 1600 else (800.0 if long_side < 800 else 1600.0) / long_side
+    if f != 1.0:
+        img = cv2.resize(img, None, fx=f, fy=f, interpolation=cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR)
+        boxes = boxes * f
+    img = (0.55 * img + 0.45 * 255).astype(np.uint8)  # fade the sketch so the overlay reads
+    thick = max(2, round(max(img.shape[:2]) / 400))
+    font_scale = max(0.45, max(img.shape[:2]) / 1800)
+    for b, sb in zip(boxes, sketch.boxes):
+        colour = _type_colour(sb.type, library)
+        p0, p1 = tuple(int(round(v)) for v in b[:2]), tuple(int(round(v)) for v in b[2:])
+        cv2.rectangle(img, p0, p1, colour, thick, cv2.LINE_AA)
+        label = f"{sb.id}: {sb.type} {sb.confidence:.2f}"
+        (tw, th), base = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, font_scale, 1)
+        x = int(np.clip(p0[0] + thick + 2, 0, max(0, img.shape[1] - tw - 2)))
+        y = int(np.clip(p0[1] + th + thick + 3, th + 2, img.shape[0] - base - 2))
+        cv2.rectangle(img, (x - 2, y - th - 2), (x + tw + 2, y + base), (255, 255, 255), -1)
+        cv2.putText(img, label, (x, y), cv2.FONT_HERSHEY_SIMPLEX, font_scale, (30, 30, 30), 1, cv2.LINE_AA)
+    _write_png_atomic(out_path, img)
+
+
+def _write_png_atomic(path: str | Path, img: np.ndarray) -> None:
+    path = Path(path)
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:  # pragma: no cover - cv2 always encodes a uint8 BGR image
+        raise SketchError(f"{path}: cannot encode PNG")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(buf.tobytes())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

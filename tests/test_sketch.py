@@ -1,0 +1,390 @@
+"""Sketch reading: raster detection on the real development sketches, on rendered sketches from other block
+libraries and papers, the type / scale fit, the vector reader, the output conventions and bad input."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment
+
+from stackitup_drake.blocks import BlockLibrary
+from stackitup_drake.errors import SketchError
+from stackitup_drake.sketch.block_types import assign_types, ciede2000, fit_types, hex_to_lab
+from stackitup_drake.sketch.model import Sketch
+from stackitup_drake.sketch.reader import read_sketch, read_sketch_detailed, write_detections_png
+
+DEV = Path(__file__).resolve().parents[2] / "shared" / "sketches" / "dev"
+MANIFEST = json.loads((DEV / "manifest.json").read_text()) if (DEV / "manifest.json").is_file() else []
+needs_dev = pytest.mark.skipif(not MANIFEST, reason="development sketches not found")
+
+OTHER = {  # other names, colours (one of them near-black) and sizes than the default library
+    "name": "workshop",
+    "units": "m",
+    "types": {
+        "brick": {"size": [0.08, 0.04, 0.04], "color": "#d62828", "mass": 0.2},
+        "half": {"size": [0.04, 0.04, 0.04], "color": "#003049", "mass": 0.1},
+        "slab": {"size": [0.16, 0.08, 0.02], "color": "#f77f00", "mass": 0.3},
+        "pillar": {"size": [0.04, 0.04, 0.16], "color": "#1b998b", "mass": 0.3},
+        "beam": {"size": [0.32, 0.04, 0.04], "color": "#6a4c93", "mass": 0.6},
+        "dark": {"size": [0.06, 0.06, 0.06], "color": "#111111", "mass": 0.3},
+    },
+}
+# A bridge with a half brick on top and a brick beside it, in the workshop library (metres).
+WORKSHOP_BRIDGE = [
+    ["pillar", -0.14, 0.0, -0.10, 0.16],
+    ["pillar", 0.10, 0.0, 0.14, 0.16],
+    ["beam", -0.16, 0.16, 0.16, 0.20],
+    ["half", -0.02, 0.20, 0.02, 0.24],
+    ["brick", 0.18, 0.0, 0.26, 0.04],
+]
+
+
+@pytest.fixture(scope="module")
+def library() -> BlockLibrary:
+    return BlockLibrary.default()
+
+
+@pytest.fixture(scope="module")
+def workshop() -> BlockLibrary:
+    return BlockLibrary.from_dict(OTHER, source="workshop")
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    a, b = np.asarray(a, float).reshape(-1, 4), np.asarray(b, float).reshape(-1, 4)
+    ix = np.clip(np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0, None)
+    iy = np.clip(np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0, None)
+    inter = ix * iy
+    area = lambda x: (x[:, 2] - x[:, 0]) * (x[:, 3] - x[:, 1])  # noqa: E731
+    return inter / (area(a)[:, None] + area(b)[None, :] - inter)
+
+
+def _match(truth: list[list], sketch: Sketch, min_iou: float = 0.5) -> list[tuple[int, int, float]]:
+    """One-to-one (true index, found index, IoU) pairs at IoU >= min_iou."""
+    iou = _iou(np.array([t[1:] for t in truth], float), sketch.boxes_px())
+    rows, cols = linear_sum_assignment(-iou)
+    return [(r, c, iou[r, c]) for r, c in zip(rows, cols) if iou[r, c] >= min_iou]
+
+
+# ----------------------------------------------------------------------------------------------- dev sketches
+
+
+@needs_dev
+@pytest.mark.parametrize("entry", MANIFEST, ids=[e["file"] for e in MANIFEST])
+def test_dev_sketch_detections_match_the_manifest(entry, library):
+    sketch = read_sketch(DEV / entry["file"], library)
+    pairs = _match(entry["boxes_px"], sketch)
+    assert len(pairs) == len(entry["boxes_px"]) == len(sketch.boxes), (sketch.boxes_px(), entry["boxes_px"])
+    if entry["labelled"]:  # colour carries the type: every one must be right
+        assert [sketch.boxes[c].type for _, c, _ in pairs] == [entry["boxes_px"][r][0] for r, _, _ in pairs]
+
+
+@needs_dev
+def test_dev_types_and_scale(library):
+    right = {True: 0, False: 0}
+    total = {True: 0, False: 0}
+    for entry in MANIFEST:
+        reading = read_sketch_detailed(DEV / entry["file"], library)
+        sketch = reading.sketch
+        assert reading.mode == ("colour" if entry["labelled"] else "shape"), entry["file"]
+        for r, c, _ in _match(entry["boxes_px"], sketch):
+            total[entry["labelled"]] += 1
+            right[entry["labelled"]] += sketch.boxes[c].type == entry["boxes_px"][r][0]
+        # The scale: the manifest's boxes in pixels against the same boxes in metres.
+        px = np.array([b[1:] for b in entry["boxes_px"]], float)
+        m = np.array([b[1:] for b in entry["boxes_m"]], float)
+        true_scale = np.median(np.concatenate([(m[:, 2] - m[:, 0]) / (px[:, 2] - px[:, 0]),
+                                               (m[:, 3] - m[:, 1]) / (px[:, 3] - px[:, 1])]))
+        assert sketch.scale_m_per_px == pytest.approx(true_scale, rel=0.15), entry["file"]
+    assert right[True] / total[True] >= 0.98
+    assert right[False] / total[False] >= 0.90
+
+
+@needs_dev
+def test_output_frame_conventions(library):
+    sketch = read_sketch(DEV / "temple--ink.jpg", library)
+    bm = sketch.boxes_m()
+    assert [b.id for b in sketch.boxes] == list(range(len(sketch.boxes)))
+    assert bm[:, 1].min() == pytest.approx(0.0, abs=1e-9)  # the table at z = 0
+    assert bm[:, 0].min() == pytest.approx(-bm[:, 2].max(), abs=1e-9)  # x = 0 at the centre of the extent
+    assert np.all(bm[:, 3] > bm[:, 1]) and np.all(bm[:, 2] > bm[:, 0])
+    bottoms = bm[:, 1]
+    assert np.all(np.diff(bottoms) >= -0.25 * np.median(bm[:, 3] - bm[:, 1]))  # bottom to top
+    # The four columns stand on the table, left to right, before anything above them.
+    assert sketch.types[:4] == ["column"] * 4 and np.all(np.diff(bm[:4, 0]) > 0)
+    # Metric boxes are the pixel boxes at the fitted scale.
+    px = sketch.boxes_px()
+    np.testing.assert_allclose(bm[:, 2] - bm[:, 0], (px[:, 2] - px[:, 0]) * sketch.scale_m_per_px, rtol=1e-9)
+    again = Sketch.from_dict(json.loads(json.dumps(sketch.to_dict())))
+    assert again.types == sketch.types and again.scale_m_per_px == sketch.scale_m_per_px
+
+
+@needs_dev
+def test_uneven_light_noise_and_rotation(library, tmp_path):
+    """A dev sketch photographed badly: a light gradient, a colour cast, sensor noise and a 7 degree turn."""
+    entry = next(e for e in MANIFEST if e["file"] == "temple--marker.jpg")
+    img = cv2.imread(str(DEV / entry["file"])).astype(np.float32)
+    h, w = img.shape[:2]
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    light = 0.55 + 0.45 * (xx / w) * (1 - 0.4 * yy / h)
+    img = img * light[:, :, None] * np.array([0.9, 1.0, 1.05], np.float32)
+    img += np.random.default_rng(0).normal(0, 5, img.shape).astype(np.float32)
+    rot = cv2.getRotationMatrix2D((w / 2, h / 2), 7.0, 1.0)
+    img = cv2.warpAffine(np.clip(img, 0, 255).astype(np.uint8), rot, (w, h), borderMode=cv2.BORDER_REPLICATE)
+    path = tmp_path / "bad_photo.jpg"
+    cv2.imwrite(str(path), img, [cv2.IMWRITE_JPEG_QUALITY, 80])
+    reading = read_sketch_detailed(path, library)
+    assert reading.angle_deg == pytest.approx(7.0, abs=1.0)
+    pairs = _match(entry["boxes_px"], reading.sketch)
+    assert len(pairs) == len(entry["boxes_px"]) == len(reading.sketch.boxes)
+    assert all(reading.sketch.boxes[c].type == entry["boxes_px"][r][0] for r, c, _ in pairs)
+
+
+@needs_dev
+def test_large_photo_is_read_at_working_resolution_and_mapped_back(library, tmp_path):
+    entry = next(e for e in MANIFEST if e["file"] == "bridge--marker-fill.jpg")
+    img = cv2.imread(str(DEV / entry["file"]))
+    k = 8
+    big = cv2.resize(img, None, fx=k, fy=k, interpolation=cv2.INTER_CUBIC)  # ~3200 x 2900 px
+    path = tmp_path / "big.jpg"
+    cv2.imwrite(str(path), big, [cv2.IMWRITE_JPEG_QUALITY, 85])
+    read_sketch(path, library)  # warm up
+    t0 = time.perf_counter()
+    sketch = read_sketch(path, library)
+    elapsed = time.perf_counter() - t0
+    truth = [[b[0], *((np.array(b[1:]) + 0.5) * k - 0.5)] for b in entry["boxes_px"]]
+    pairs = _match(truth, sketch, min_iou=0.7)
+    assert len(pairs) == len(truth) == len(sketch.boxes)
+    assert elapsed < 1.5  # target 0.5 s; generous for a loaded 2-core test machine
+
+
+# ----------------------------------------------------------------------------------------------- rendered
+
+
+def _render(boxes, lib, tmp_path, name, **kw):
+    from stackitup_drake.sketch.render import render_sketch, save_sketch
+
+    r = render_sketch(boxes, lib, **kw)
+    path = tmp_path / f"{name}.jpg"
+    save_sketch(r, path)
+    return r, path
+
+
+@pytest.mark.parametrize(
+    "style, paper, rotation",
+    [("marker", "plain", 0.0), ("marker-fill", "lined", -5.0), ("ink", "photo", 6.0),
+     ("pencil", "lined", 3.0), ("marker", "photo", -8.0), ("ink", "lined", 0.0)],
+)
+def test_rendered_sketch_from_another_library(workshop, tmp_path, style, paper, rotation):
+    pytest.importorskip("stackitup_drake.sketch.render")
+    r, path = _render(WORKSHOP_BRIDGE, workshop, tmp_path, f"{style}-{paper}", style=style, paper=paper,
+                      seed=11, rotation_deg=rotation, label=True, stray_marks=True)
+    reading = read_sketch_detailed(path, workshop)
+    sketch = reading.sketch
+    pairs = _match(r.drawn_px, sketch, min_iou=0.6)
+    assert len(pairs) == len(r.drawn_px) == len(sketch.boxes), (style, paper, sketch.boxes_px(), r.drawn_px)
+    types = [sketch.boxes[c].type for _, c, _ in pairs]
+    assert types == [r.drawn_px[i][0] for i, _, _ in pairs]
+    assert reading.mode == ("colour" if r.labelled else "shape")
+    if rotation:
+        assert reading.angle_deg == pytest.approx(rotation, abs=0.6)
+    assert sketch.scale_m_per_px == pytest.approx(1.0 / r.px_per_m, rel=0.15)
+
+
+def test_ink_sketch_with_a_near_black_library_colour_reads_by_shape(workshop, tmp_path):
+    """The workshop library has a type drawn in #111111; an ink sketch must not make every block that type."""
+    pytest.importorskip("stackitup_drake.sketch.render")
+    r, path = _render(WORKSHOP_BRIDGE, workshop, tmp_path, "ink", style="ink", seed=4, rotation_deg=0.0)
+    reading = read_sketch_detailed(path, workshop)
+    assert reading.mode == "shape"
+    assert sorted(reading.sketch.types) == sorted(b[0] for b in WORKSHOP_BRIDGE)
+
+
+def test_colour_no_type_has_is_an_error(workshop, tmp_path):
+    pytest.importorskip("stackitup_drake.sketch.render")
+    recoloured = json.loads(json.dumps(OTHER))
+    for spec, colour in zip(recoloured["types"].values(), ["#00b4ff", "#ff00c8", "#9dff00", "#ffe600", "#00ffa0",
+                                                           "#7a7a7a"]):
+        spec["color"] = colour
+    drawn_with = BlockLibrary.from_dict(recoloured)
+    _, path = _render(WORKSHOP_BRIDGE[:3], drawn_with, tmp_path, "wrong", style="marker", seed=2)
+    with pytest.raises(SketchError, match=r"outlined in #[0-9a-f]{6}.*not the colour of any block type"):
+        read_sketch(path, workshop)
+
+
+# ----------------------------------------------------------------------------------------------- type fit
+
+
+def _sizes(lib: BlockLibrary, names: list[str], px_per_m: float, noise: float, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    wh = np.array([[lib[n].size[0], lib[n].size[2]] for n in names]) * px_per_m
+    return wh * np.exp(rng.normal(0, noise, wh.shape))
+
+
+def test_fit_recovers_types_and_scale(library):
+    names = ["column", "column", "board", "cube_s", "tall", "bar", "block", "cube_l", "long"]
+    for seed in range(5):
+        fit = fit_types(_sizes(library, names, 1450.0, 0.05, seed), library)
+        assert fit.types == names
+        assert fit.scale == pytest.approx(1 / 1450.0, rel=0.06)
+        assert np.all(fit.confidence > 0.3) and fit.confidence.mean() > 0.8
+
+
+def test_fit_is_unsure_when_the_scale_is_ambiguous(library):
+    fit = fit_types(_sizes(library, ["cube_l"], 1450.0, 0.0, 0), library)
+    assert fit.types[0] in ("cube_s", "cube_l") and fit.confidence[0] < 0.2
+    # With a column beside it the cube's size is pinned down.
+    fit = fit_types(_sizes(library, ["cube_l", "column"], 1450.0, 0.0, 0), library)
+    assert fit.types == ["cube_l", "column"] and fit.confidence[0] > 0.5
+
+
+def test_fit_with_known_types_and_a_scale_prior(library):
+    sizes = _sizes(library, ["cube_l", "cube_l"], 1000.0, 0.0, 0)
+    fit = fit_types(sizes, library, known=["cube_l", None])
+    assert fit.types == ["cube_l", "cube_l"] and fit.scale == pytest.approx(1e-3, rel=1e-3)
+    fit = fit_types(sizes, library, scale_prior=(0.03 / 50.0, 0.2))  # 50 px cubes, the prior says 3 cm
+    assert fit.types == ["cube_s", "cube_s"]
+
+
+def test_colour_matching(library):
+    lab = hex_to_lab([t.color for t in library])
+    assert np.allclose(ciede2000(lab, lab), 0.0)
+    assert ciede2000(hex_to_lab(["#000000"]), hex_to_lab(["#ffffff"]))[0] > 40
+    # Slightly lighter, slightly off-hue marker colours, as a photo shows them, still name their types.
+    seen = hex_to_lab(["#f0934c", "#5573cd", "#181364", "#56b754"])
+    fit = assign_types(np.array([[75, 75], [45, 150], [60, 220], [170, 45]]), seen, library)
+    assert fit.types == ["cube_l", "column", "tall", "bar"] and fit.mode == "colour"
+    # Dark grey ink is no library colour (not even navy): types come from the shapes.
+    fit = assign_types(np.array([[75, 75], [45, 150]]), hex_to_lab(["#333333", "#3a3a3a"]), library)
+    assert fit.mode == "shape"
+
+
+# ----------------------------------------------------------------------------------------------- vector
+
+
+def _write(tmp_path: Path, data, name: str = "sketch.json") -> Path:
+    path = tmp_path / name
+    path.write_text(json.dumps(data) if not isinstance(data, str) else data)
+    return path
+
+
+def test_vector_sketch_in_cm_with_y_up(library, tmp_path):
+    data = {"units": "cm", "boxes": [
+        {"box": [-8, 0, -5, 10]}, {"box": [5, 0, 8, 10], "type": "column"},
+        {"box": [-9, 10, 9, 12]}, {"box": [1.5, 12, -1.5, 15]},  # corners in either order
+    ]}
+    reading = read_sketch_detailed(_write(tmp_path, data), library)
+    sketch = reading.sketch
+    assert reading.source == "vector" and sketch.image is None
+    assert sketch.types == ["column", "column", "board", "cube_s"]
+    assert sketch.scale_m_per_px == pytest.approx(0.01, rel=0.05)
+    np.testing.assert_allclose(sketch.boxes[2].box_m, [-0.09, 0.10, 0.09, 0.12], atol=0.005)
+    assert sketch.boxes[1].confidence == 1.0  # given
+
+
+def test_vector_bare_list_in_pixels(library, tmp_path):
+    boxes = [[100, 160, 145, 300], [300, 160, 345, 300], [90, 130, 355, 160], [200, 86, 245, 130]]
+    sketch = read_sketch(_write(tmp_path, boxes), library)
+    assert sketch.types == ["column", "column", "board", "cube_s"]
+    assert sketch.boxes[0].box_px == [100, 160, 145, 300]  # px, y down: as given
+    assert sketch.boxes[0].box_m[1] == pytest.approx(0.0)
+    same = read_sketch(_write(tmp_path, [{"box": b} for b in boxes], "objects.json"), library)
+    assert same.types == sketch.types
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ("{not json", r"not valid JSON \(line 1"),
+        ({"units": "cm"}, r"boxes: missing"),
+        ({"boxes": []}, r"boxes: must be a non-empty list"),
+        ([[0, 0, 1]], r"boxes\[0\]: must be a list of four numbers"),
+        ([{"box": [0, 0, 1, "2"]}], r"boxes\[0\]\.box: must be a list of four numbers"),
+        ([{"box": [0, 0, 0, 5]}], r"boxes\[0\]\.box: box has zero width"),
+        ([{"box": [0, 0, 1, 1], "type": "plank"}], r"boxes\[0\]\.type: no block type 'plank'"),
+        ([{"box": [0, 0, 1, 1], "colour": "red"}], r"boxes\[0\]\.colour: unknown field"),
+        ({"unit": "cm", "boxes": [[0, 0, 1, 1]]}, r"unit: unknown field"),
+        ({"y_axis": "left", "boxes": [[0, 0, 1, 1]]}, r"y_axis: must be 'down' or 'up'"),
+        ({"units": 5, "boxes": [[0, 0, 1, 1]]}, r"units: must be a non-empty string"),
+        ("5", r"not an image .* or a vector sketch"),
+    ],
+)
+def test_vector_errors_name_the_file_and_field(library, tmp_path, data, message):
+    path = _write(tmp_path, data)
+    with pytest.raises(SketchError, match=message) as err:
+        read_sketch(path, library)
+    text = str(err.value)
+    assert "\n" not in text and (str(path) in text)
+
+
+# ----------------------------------------------------------------------------------------------- bad input
+
+
+def test_bad_files(library, tmp_path):
+    cases = {
+        "missing.png": None,
+        "empty.png": b"",
+        "text.png": b"this is not a picture\n",
+        "broken.png": b"\x89PNG\r\n\x1a\n" + b"\x00" * 40,
+    }
+    for name, content in cases.items():
+        path = tmp_path / name
+        if content is not None:
+            path.write_bytes(content)
+        with pytest.raises(SketchError) as err:
+            read_sketch(path, library)
+        assert str(path) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_empty_page_and_no_closed_block(library, tmp_path):
+    page = np.full((400, 500, 3), 245, np.uint8)
+    cv2.imwrite(str(tmp_path / "blank.png"), page)
+    with pytest.raises(SketchError, match="empty page"):
+        read_sketch(tmp_path / "blank.png", library)
+    cv2.line(page, (50, 300), (450, 300), (30, 30, 30), 3)  # a ground line and an open "U"
+    cv2.polylines(page, [np.array([[150, 100], [150, 290], [300, 290], [300, 100]])], False, (30, 30, 30), 3)
+    cv2.imwrite(str(tmp_path / "open.png"), page)
+    with pytest.raises(SketchError, match="no closed block outline"):
+        read_sketch(tmp_path / "open.png", library)
+
+
+def test_letters_and_stray_marks_are_not_blocks(library, tmp_path):
+    page = np.full((400, 500, 3), 245, np.uint8)
+    cv2.rectangle(page, (150, 150), (300, 300), (40, 40, 40), 3)  # one large cube
+    cv2.putText(page, "bobo 88 ad", (40, 60), cv2.FONT_HERSHEY_SIMPLEX, 1.0, (40, 40, 40), 2)
+    cv2.circle(page, (420, 250), 12, (40, 40, 40), 2)
+    cv2.line(page, (380, 330), (450, 360), (40, 40, 40), 2)
+    cv2.imwrite(str(tmp_path / "labelled.png"), page)
+    sketch = read_sketch(tmp_path / "labelled.png", library)
+    assert len(sketch.boxes) == 1
+    np.testing.assert_allclose(sketch.boxes[0].box_px, [150, 150, 300, 300], atol=2.5)
+
+
+def test_huge_image_is_refused_before_decoding(library, tmp_path):
+    path = tmp_path / "huge.png"
+    cv2.imwrite(str(path), np.full((20, 20000, 3), 255, np.uint8))  # tiny file, 20000 px wide
+    t0 = time.perf_counter()
+    with pytest.raises(SketchError, match=r"20000x20 px; the largest side allowed is 8000"):
+        read_sketch(path, library)
+    assert time.perf_counter() - t0 < 0.5
+
+
+# ----------------------------------------------------------------------------------------------- drawing
+
+
+@needs_dev
+def test_write_detections_png(library, tmp_path):
+    path = DEV / "bridge--ink.jpg"
+    sketch = read_sketch(path, library)
+    out = tmp_path / "out" / "detections.png"
+    write_detections_png(sketch, path, out)
+    img = cv2.imread(str(out))
+    assert img is not None and max(img.shape[:2]) >= 800
+    vec = read_sketch(_write(tmp_path, [[0, 0, 3, 10], [0, 10, 18, 12]]), library)
+    write_detections_png(vec, None, tmp_path / "vector.png", library)
+    assert cv2.imread(str(tmp_path / "vector.png")) is not None
+    assert not list((tmp_path / "out").glob(".*"))  # no temporary file left behind
