@@ -29,7 +29,7 @@ from scipy.optimize import linear_sum_assignment
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from stackitup_drake.blocks import BlockLibrary  # noqa: E402
+from stackitup_drake.blocks import BlockLibrary  # noqa: E402 (after the sys.path entry)
 from stackitup_drake.errors import SketchError  # noqa: E402
 from stackitup_drake.sketch.reader import read_sketch_detailed  # noqa: E402
 
@@ -137,8 +137,10 @@ def synthetic_structure(library: BlockLibrary, rng: np.random.Generator) -> list
     tall = [n for n, (w, h) in size.items() if h >= 1.8 * w] or list(size)
     flat = [n for n, (w, h) in size.items() if w >= 2 * h] or list(size)
     other = [n for n in size if n not in tall and n not in flat] or list(size)
-    pick = lambda names: names[rng.integers(len(names))]  # noqa: E731
     out: list[list] = []
+
+    def pick(names: list[str]) -> str:
+        return names[rng.integers(len(names))]
 
     def put(name: str, x0: float, z0: float) -> list:
         out.append([name, x0, z0, x0 + size[name][0], z0 + size[name][1]])

@@ -59,8 +59,9 @@ def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ix = np.clip(np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0, None)
     iy = np.clip(np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0, None)
     inter = ix * iy
-    area = lambda x: (x[:, 2] - x[:, 0]) * (x[:, 3] - x[:, 1])  # noqa: E731
-    return inter / (area(a)[:, None] + area(b)[None, :] - inter)
+    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
+    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+    return inter / (area_a[:, None] + area_b[None, :] - inter)
 
 
 def _match(truth: list[list], sketch: Sketch, min_iou: float = 0.5) -> list[tuple[int, int, float]]:
@@ -198,7 +199,7 @@ def test_rendered_sketch_from_another_library(workshop, tmp_path, style, paper, 
 def test_ink_sketch_with_a_near_black_library_colour_reads_by_shape(workshop, tmp_path):
     """The workshop library has a type drawn in #111111; an ink sketch must not make every block that type."""
     pytest.importorskip("stackitup_drake.sketch.render")
-    r, path = _render(WORKSHOP_BRIDGE, workshop, tmp_path, "ink", style="ink", seed=4, rotation_deg=0.0)
+    _, path = _render(WORKSHOP_BRIDGE, workshop, tmp_path, "ink", style="ink", seed=4, rotation_deg=0.0)
     reading = read_sketch_detailed(path, workshop)
     assert reading.mode == "shape"
     assert sorted(reading.sketch.types) == sorted(b[0] for b in WORKSHOP_BRIDGE)

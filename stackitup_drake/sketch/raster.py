@@ -2,27 +2,37 @@
 
 Pipeline (every length is relative to the image, the drawing or the measured stroke width):
 
-1. Decode at a working resolution (large photos are decoded reduced), after checking the header size.
-2. Divide by a background estimate (a large grey dilation of a downscaled copy): uneven light and paper tint go.
-3. Ink score = 1 - min(R, G, B) of the normalised image: high for dark *and* for saturated strokes, low for
-   paper, light fills and light ruled lines. A white top-hat keeps thin strokes and drops flat fills.
-4. Deskew: the dominant stroke direction (4-fold gradient-orientation average) within +-12 degrees.
-5. Remove ruled lines of lined paper (families of page-spanning thin lines), keeping stronger ink on them.
-6. Holes of the ink mask (regions not connected to the page border) = block interiors, found at a few
-   gap-closing sizes; a coarser level only adds blocks that a finer level missed or splits a finer hole
-   that was two blocks joined through a gap in their shared edge.
-7. Each hole -> a box out to the stroke centre line (interior grown by half the local stroke width); holes
-   that are too small (letters), not rectangular (text, gaps between blocks), unfilled in a filled sketch,
-   or gaps closed only by a drawn ground line are rejected.
+1. Check the header size, decode at a working resolution (large JPEGs decoded reduced); thick strokes
+   move the work to a coarser scale where they are a few pixels wide.
+2. Divide by a background estimate (a large grey dilation of a downscaled copy): uneven light and the
+   paper's tint go.
+3. Deskew: the dominant stroke direction (4-fold gradient-orientation average, plus one residual pass)
+   within +-12 degrees, turning about the image centre.
+4. Ink score = 1 - min(R, G, B) of the normalised image: high for dark *and* for saturated strokes. A white
+   top-hat wider than the strokes drops flat fills and shading; the threshold is relative to the strongest
+   stroke nearby, above the paper's noise.
+5. Remove ruled lines of lined paper (families of page-spanning thin lines, a lone margin rule), keeping
+   stronger or differently coloured ink drawn on them.
+6. Holes of the ink mask (regions not connected to the page border) = block interiors, found at several
+   gap-closing sizes; a coarser level only adds blocks a finer level missed, or splits a finer hole that was
+   two blocks joined through a gap in their shared edge, never squares off a closed non-rectangular region.
+7. Each hole -> a box out to the stroke centre line (interior grown by half the local stroke width). Holes
+   that are small (letters), not rectangular (text, curves), unfilled in a filled sketch, or the gaps
+   between pillars closed by a drawn ground line are rejected; thin strips along blocks (edges drawn twice,
+   overlaps) are merged into the blocks or flagged for the reader to judge against the library.
+8. Outline colour per box: median Lab of the strongest stroke pixels per side, medoid over the sides not
+   shared with another block or the ground line.
 
-Output frame: boxes are axis-aligned in the *deskewed* frame, which is the image rotated about the centre of
-the drawing (so the drawing stays where it is in the image), then scaled to the original image's pixels.
+Output frame: boxes are axis-aligned in the *deskewed* frame: the image turned about its centre by minus the
+measured page rotation (the inverse of a sheet rotated about the image centre, as the development manifest
+and the renderer define their boxes), scaled back to the original image's pixels (pixel centres at
+integers). For a straight page that is simply the image's own frame.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -50,8 +60,8 @@ MIN_SPLIT_DRAWN = 0.75
 MIN_LONG_STROKES = 3.0
 # ... and at least this fraction of the largest block's area.
 MIN_AREA_REL = 0.004
-# Gap-closing sizes as fractions of the image size (sqrt of its area); 0 = no closing. The largest, 3 %,
-# closes gaps of about 11 px in a 400 x 360 px scan.
+# Gap-closing sizes as fractions of the image size (sqrt of its area); 0 = no closing. 2.4 % closes gaps of
+# about 10 px in a 400 x 360 px scan; the coarser levels only matter for very sloppy corners.
 CLOSE_LEVELS = (0.0, 0.006, 0.012, 0.018, 0.024, 0.03, 0.04, 0.05)
 
 
@@ -82,7 +92,6 @@ class RasterResult:
     ground_y_px: float | None = None  # a drawn ground line (original pixels, deskewed frame), if any
     filled: bool = False
     work_scale: float = 1.0  # original pixels per working pixel
-    debug: dict = field(default_factory=dict)
 
 
 # ----------------------------------------------------------------------------------------------- decoding
@@ -249,7 +258,7 @@ def ink_mask(score: np.ndarray) -> Ink:
 
 def _drop_specks(mask: np.ndarray, sw: float) -> np.ndarray:
     """Remove ink components smaller than a few stroke-width squares (paper noise, JPEG speckle)."""
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    _, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     keep = stats[:, cv2.CC_STAT_AREA] >= max(4.0, 3.0 * sw * sw)
     keep[0] = False
     return keep[lab].astype(np.uint8)
@@ -317,7 +326,7 @@ def _rotation(angle_deg: float, centre: tuple[float, float]) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------- ruled lines
 
 
-def remove_ruled_lines(ink: Ink, score: np.ndarray, norm: np.ndarray) -> tuple[np.ndarray, int]:
+def remove_ruled_lines(ink: Ink, norm: np.ndarray) -> tuple[np.ndarray, int]:
     """Erase lined-paper rules from the ink mask; returns (mask, number of rules removed).
 
     A rule is a thin line present along most of a row (the row's median top-hat is ink), reaching into both
@@ -332,7 +341,6 @@ def remove_ruled_lines(ink: Ink, score: np.ndarray, norm: np.ndarray) -> tuple[n
     for axis in (0, 1):  # 0: horizontal rules, 1: vertical rules
         m = np.ascontiguousarray(out if axis == 0 else out.T)
         t = ink.top if axis == 0 else ink.top.T
-        s = score if axis == 0 else score.T
         h, w = m.shape
         tb = cv2.dilate(t, np.ones((band, 1), np.uint8))  # tolerate a little residual slope
         edge = max(3, int(0.12 * w))
@@ -401,7 +409,7 @@ class _Hole:
 def _holes(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Labels and stats of the background components that do not touch the image border."""
     bg = (mask == 0).astype(np.uint8)
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(bg, connectivity=4)
+    _, lab, stats, _ = cv2.connectedComponentsWithStats(bg, connectivity=4)
     x, y, w, h = (stats[:, i] for i in range(4))
     H, W = mask.shape
     inner = (x > 0) & (y > 0) & (x + w < W) & (y + h < H)
@@ -577,7 +585,7 @@ def _holes_in_drawing(mask: np.ndarray, sw: float) -> list[_Hole]:
 # ----------------------------------------------------------------------------------------------- per box
 
 
-def _box_strokes(mask: np.ndarray, dist: np.ndarray, score: np.ndarray, interior: np.ndarray, sw: float):
+def _box_strokes(mask: np.ndarray, dist: np.ndarray, interior: np.ndarray, sw: float):
     """Pixels of the outline around an interior box: (ring mask in the ROI, ROI offset, local stroke width)."""
     H, W = mask.shape
     pad = int(math.ceil(2 * sw + 3))
@@ -660,7 +668,7 @@ def find_ground_line(mask: np.ndarray, boxes: np.ndarray, sw: float) -> float | 
     seg = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((1, max(5, int(0.06 * width))), np.uint8))
     band = int(2 * sw + 3) | 1
     joined = cv2.morphologyEx(seg, cv2.MORPH_CLOSE, np.ones((band, max(5, int(0.05 * width))), np.uint8))
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(joined, connectivity=8)
+    n, _, stats, _ = cv2.connectedComponentsWithStats(joined, connectivity=8)
     bottom = boxes[:, 3].max()
     reach = 3 * sw + 0.05 * (boxes[:, 3] - boxes[:, 1]).max()
     best = None
@@ -794,70 +802,88 @@ def _ground_gaps(boxes: np.ndarray, ground_y: float, tol: float) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------- main
 
 
-def detect_boxes(path: str | Path) -> RasterResult:
-    """Read an image and return its block outlines (see the module docstring)."""
-    path = Path(path)
+@dataclass
+class _Page:
+    """A decoded, normalised and deskewed working image with its ink."""
+
+    norm: np.ndarray  # BGR float32, paper ~ 1
+    score: np.ndarray
+    ink: Ink
+    mask: np.ndarray  # ink without ruled lines
+    f: float  # original pixels per working pixel
+    size: tuple[int, int]  # original (width, height)
+    angle: float
+
+
+def _prepare(path: Path) -> _Page:
+    """Decode, normalise the light, pick the working scale, deskew, find the ink, drop ruled lines."""
     bgr, f, (W, H) = load_image(path)
     norm = normalise_light(bgr)
-    # Deskew about the image centre: the exact inverse of a sheet turned about it.
     angle, sw0 = estimate_rotation(norm)
-    if sw0 > MAX_WORK_STROKE and max(bgr.shape[:2]) > MIN_WORK_SIDE:
+    if sw0 > MAX_WORK_STROKE and max(norm.shape[:2]) > MIN_WORK_SIDE:
         # Thick strokes carry no detail a coarser image lacks: work where they are ~WORK_STROKE px wide.
-        g = max(WORK_STROKE / sw0, MIN_WORK_SIDE / max(bgr.shape[:2]))
-        bgr = cv2.resize(bgr, None, fx=g, fy=g, interpolation=cv2.INTER_AREA)
-        norm = cv2.resize(norm, (bgr.shape[1], bgr.shape[0]), interpolation=cv2.INTER_AREA)
-        f = W / bgr.shape[1]
-    if angle:
-        centre = ((bgr.shape[1] - 1) / 2, (bgr.shape[0] - 1) / 2)
-        norm = cv2.warpAffine(norm, _rotation(angle, centre), (bgr.shape[1], bgr.shape[0]),
+        g = max(WORK_STROKE / sw0, MIN_WORK_SIDE / max(norm.shape[:2]))
+        norm = cv2.resize(norm, None, fx=g, fy=g, interpolation=cv2.INTER_AREA)
+        f = W / norm.shape[1]
+    if angle:  # about the image centre: the exact inverse of a sheet turned about it
+        h, w = norm.shape[:2]
+        norm = cv2.warpAffine(norm, _rotation(angle, ((w - 1) / 2, (h - 1) / 2)), (w, h),
                               flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     score = ink_score(norm)
     try:
         ink = ink_mask(score)
     except SketchError as exc:
         raise SketchError(f"{path}: {exc}") from None
-    if not ink.mask.any():
+    mask, _ = remove_ruled_lines(ink, norm)
+    if not mask.any():
         raise SketchError(f"{path}: empty page: no drawing found")
+    return _Page(norm, score, ink, mask, f, (W, H), float(angle))
 
-    mask, n_rules = remove_ruled_lines(ink, score, norm)
-    sw, level = ink.sw, ink.level
-    holes = _holes_in_drawing(mask, sw)
-    if not holes:
-        raise SketchError(f"{path}: no closed block outline found (draw each block as a closed rectangle)")
 
-    dist = cv2.distanceTransform(mask, cv2.DIST_L2, 3)
+@dataclass
+class _Candidates:
+    """Per hole: its box out to the stroke centre line, interior, local stroke width and fill."""
+
+    holes: list[_Hole]
+    boxes: np.ndarray
+    interiors: np.ndarray
+    strokes: np.ndarray
+    fills: np.ndarray
+
+
+def _candidates(page: _Page, holes: list[_Hole]) -> _Candidates:
+    sw = page.ink.sw
+    dist = cv2.distanceTransform(page.mask, cv2.DIST_L2, 3)
     interiors = np.array([h.interior for h in holes])
-    areas = np.array([h.area for h in holes])
-    strokes = []
-    for h in holes:
-        _, _, lsw = _box_strokes(mask, dist, score, h.interior, sw)
-        strokes.append(min(lsw, 3 * sw))
-    strokes = np.array(strokes)
-    half = 0.5 + strokes / 2
-    boxes = np.column_stack([interiors[:, 0] - half, interiors[:, 1] - half,
-                             interiors[:, 2] + half, interiors[:, 3] + half])
-    # Interior fill (0 = paper): filled sketches tell blocks from enclosed gaps by it.
-    far = cv2.distanceTransform(1 - mask, cv2.DIST_L2, 3) >= 0.5 * sw + 1.5  # away from strokes' soft edges
-    fills = np.array([_interior_fill(score, far, b) for b in interiors])
+    strokes = np.array([min(_box_strokes(page.mask, dist, h.interior, sw)[2], 3 * sw) for h in holes])
+    half = 0.5 + strokes / 2  # interior edge (a pixel centre) -> stroke centre line
+    boxes = interiors + np.column_stack([-half, -half, half, half])
+    far = cv2.distanceTransform(1 - page.mask, cv2.DIST_L2, 3) >= 0.5 * sw + 1.5  # off the strokes' soft edges
+    fills = np.array([_interior_fill(page.score, far, b) for b in interiors])
+    return _Candidates(holes, boxes, interiors, strokes, fills)
 
-    keep = areas >= MIN_AREA_REL * areas.max()
+
+def _select(page: _Page, c: _Candidates) -> tuple[np.ndarray, np.ndarray, np.ndarray, float | None, bool]:
+    """Which candidates are blocks. Returns (boxes, kept indices, strip flags of those, ground y, filled)."""
+    areas = np.array([h.area for h in c.holes])
+    keep = areas >= MIN_AREA_REL * areas.max()  # letters and specks beside real blocks
     filled = False
-    if keep.sum() >= 2:
-        ref = np.median(fills[keep])
-        filled = ref >= 0.06 and (fills[keep] >= 0.5 * ref).mean() >= 0.6
+    if keep.sum() >= 2:  # a filled sketch: most interiors tinted; an untinted hole is a gap between blocks
+        ref = np.median(c.fills[keep])
+        filled = bool(ref >= 0.06 and (c.fills[keep] >= 0.5 * ref).mean() >= 0.6)
         if filled:
-            keep &= fills >= 0.4 * ref
-    tol = 1.5 * np.median(strokes) + 2
-    ground = find_ground_line(mask, boxes[keep], sw)
+            keep &= c.fills >= 0.4 * ref
+    tol = _tolerance(c.strokes)
+    ground = find_ground_line(page.mask, c.boxes[keep], page.ink.sw)
     idx = np.flatnonzero(keep)
-    # Strips: the ground line takes part as a very wide, thin pseudo-block.
-    ext, ext_fills = boxes[idx], fills[idx]
+    # Strips; the ground line takes part as a very wide pseudo-block reaching down past the page.
+    ext, fills, strokes = c.boxes[idx], c.fills[idx], c.strokes[idx]
     if ground is not None:
-        span = mask.shape[1]
+        span = page.mask.shape[1]
         ext = np.vstack([ext, [-span, ground, 2 * span, ground + span]])
-        ext_fills = np.append(ext_fills, np.median(ext_fills))
-    ext_strokes = np.append(strokes[idx], sw) if ground is not None else strokes[idx]
-    ext, strip_keep, is_strip = _resolve_strips(ext, ext_fills, ext_strokes, filled, tol)
+        fills, strokes = np.append(fills, np.median(fills)), np.append(strokes, page.ink.sw)
+    ext, strip_keep, is_strip = _resolve_strips(ext, fills, strokes, filled, tol)
+    boxes = c.boxes.copy()
     boxes[idx] = ext[: len(idx)]
     strips = np.zeros(len(boxes), bool)
     strips[idx] = is_strip[: len(idx)]
@@ -865,40 +891,58 @@ def detect_boxes(path: str | Path) -> RasterResult:
     if ground is not None and len(idx) >= 3:
         solid = idx[~strips[idx]]
         idx = np.setdiff1d(idx, solid[_ground_gaps(boxes[solid], ground, tol)])
-    if len(idx) == 0:
-        raise SketchError(f"{path}: no closed block outline found (draw each block as a closed rectangle)")
-    boxes, interiors, strokes, fills = boxes[idx], interiors[idx], strokes[idx], fills[idx]
-    rect = np.array([holes[i].rect_iou for i in idx])
-    levels = [holes[i].level for i in idx]
-    strips = strips[idx]
-    drawn = [holes[i].drawn for i in idx]
+    return boxes, idx, strips[idx], ground, filled
 
+
+def _tolerance(strokes: np.ndarray) -> float:
+    """How far apart two edges may be and still be one line: a stroke width and a half, plus a little."""
+    return 1.5 * float(np.median(strokes)) + 2.0
+
+
+def _colours(page: _Page, boxes: np.ndarray, interiors: np.ndarray, ground: float | None, tol: float) -> np.ndarray:
+    """(N, 3) Lab outline colour per box, from the sides it does not share with a neighbour or the ground."""
+    dist = cv2.distanceTransform(page.mask, cv2.DIST_L2, 3)
     shared = _shared_sides(boxes, np.full(len(boxes), tol))
     if ground is not None:  # a bottom on the drawn ground line is drawn over by it
         for b, sh in zip(boxes, shared):
             sh[3] |= abs(b[3] - ground) <= tol
-    colours = []
-    for b, inter, s in zip(boxes, interiors, shared):
-        ring, off, _ = _box_strokes(mask, dist, score, inter, sw)
-        colours.append(_outline_colour(norm, score, ring, off, inter, s))
-    colours = np.array(colours)
-    chroma = np.hypot(colours[:, 1], colours[:, 2])
-    coloured = bool(np.median(chroma) >= 15.0)
+    out = []
+    for inter, sh in zip(interiors, shared):
+        ring, off, _ = _box_strokes(page.mask, dist, inter, page.ink.sw)
+        out.append(_outline_colour(page.norm, page.score, ring, off, inter, sh))
+    return np.array(out)
 
-    # Working pixels (pixel centres at integers) -> original pixels.
-    out = boxes * f + (f - 1) / 2
+
+def detect_boxes(path: str | Path) -> RasterResult:
+    """Read an image and return its block outlines (see the module docstring)."""
+    path = Path(path)
+    page = _prepare(path)
+    holes = _holes_in_drawing(page.mask, page.ink.sw)
+    if not holes:
+        raise SketchError(f"{path}: no closed block outline found (draw each block as a closed rectangle)")
+    cand = _candidates(page, holes)
+    boxes, idx, strips, ground, filled = _select(page, cand)
+    if len(idx) == 0:
+        raise SketchError(f"{path}: no closed block outline found (draw each block as a closed rectangle)")
+    colours = _colours(page, boxes[idx], cand.interiors[idx], ground, _tolerance(cand.strokes))
+    coloured = bool(np.median(np.hypot(colours[:, 1], colours[:, 2])) >= 15.0)
+
+    f = page.f  # working pixels (pixel centres at integers) -> original pixels
+
+    def to_orig(v):
+        return v * f + (f - 1) / 2
     result = [
-        RasterBox(o, c, lab_to_hex(c), float(s * f), float(r), float(fl), lv, dr, bool(st))
-        for o, c, s, r, fl, lv, dr, st in zip(out, colours, strokes, rect, fills, levels, drawn, strips)
+        RasterBox(to_orig(boxes[i]), col, lab_to_hex(col), float(cand.strokes[i] * f), float(cand.holes[i].rect_iou),
+                  float(cand.fills[i]), cand.holes[i].level, float(cand.holes[i].drawn), bool(st))
+        for i, col, st in zip(idx, colours, strips)
     ]
     return RasterResult(
         boxes=result,
         coloured=coloured,
-        image_size=(W, H),
-        angle_deg=float(angle),
-        stroke_px=float(sw * f),
-        ground_y_px=None if ground is None else float(ground * f + (f - 1) / 2),
-        filled=bool(filled),
+        image_size=page.size,
+        angle_deg=page.angle,
+        stroke_px=float(page.ink.sw * f),
+        ground_y_px=None if ground is None else float(to_orig(ground)),
+        filled=filled,
         work_scale=float(f),
-        debug={"rules_removed": n_rules, "ink_level": level},
     )

@@ -102,6 +102,11 @@ def _from_raster(r: RasterResult, path: Path, library: BlockLibrary) -> SketchRe
         keep[np.flatnonzero(strip)[errors.min(axis=1) <= _STRIP_FITS]] = True
         if keep.sum() > (~strip).sum():
             fit = _assign(boxes[keep], colours[keep], library, path)
+    # A thin block crossed by other blocks' overshooting edges falls into pieces that fit no type.
+    merged = _merge_pieces(boxes, keep, np.array([b.stroke_px for b in r.boxes]), fit, library)
+    if merged is not None:
+        boxes, keep = merged
+        fit = _assign(boxes[keep], colours[keep], library, path)
     plausible = _plausible(boxes[keep], fit, library)
     if not plausible.all():
         keep[np.flatnonzero(keep)[~plausible]] = False
@@ -111,6 +116,45 @@ def _from_raster(r: RasterResult, path: Path, library: BlockLibrary) -> SketchRe
     order = kept[_order(boxes[kept])]
     return SketchReading(sketch, fit.mode, "raster", r.angle_deg, r.coloured,
                          [r.boxes[i].color_hex for i in order], r)
+
+
+def _merge_pieces(boxes: np.ndarray, keep: np.ndarray, strokes: np.ndarray, fit: TypeFit,
+                  library: BlockLibrary) -> tuple[np.ndarray, np.ndarray] | None:
+    """Join runs of touching, aligned boxes (end to end along x or y) that fit no type one by one but whose
+    union fits one: a plank cut into pieces by the edges of the blocks around it. Returns new (boxes, keep)
+    (the union replaces the first piece; the others are dropped) or None if nothing was joined."""
+    idx = np.flatnonzero(keep)
+    if len(idx) < 2:
+        return None
+    b = boxes[idx]
+    tol = 1.5 * float(np.median(strokes[idx])) + 2.0
+    err = size_errors(_wh(b), library, fit.scale).min(axis=1)
+    boxes, keep = boxes.copy(), keep.copy()
+    changed = False
+    for lo, hi, plo, phi in ((0, 2, 1, 3), (1, 3, 0, 2)):
+        order = np.argsort(b[:, lo])
+        used: set[int] = set()
+        for start in order:
+            if start in used:
+                continue
+            run = [int(start)]
+            while True:
+                last = b[run[-1]]
+                nxt = [j for j in order if j not in run and j not in used and abs(b[j, lo] - last[hi]) <= tol
+                       and abs(b[j, plo] - last[plo]) <= tol and abs(b[j, phi] - last[phi]) <= tol]
+                if not nxt:
+                    break
+                run.append(int(nxt[0]))
+            if len(run) < 2:
+                continue
+            union = np.array([b[run, 0].min(), b[run, 1].min(), b[run, 2].max(), b[run, 3].max()])
+            e_union = size_errors(_wh(union[None]), library, fit.scale).min()
+            if e_union <= _STRIP_FITS and err[run].min() > 2 * _STRIP_FITS:
+                boxes[idx[run[0]]] = union
+                keep[idx[run[1:]]] = False
+                used.update(run)
+                changed = True
+    return (boxes, keep) if changed else None
 
 
 def _assign(boxes: np.ndarray, colours: np.ndarray, library: BlockLibrary, path: Path) -> TypeFit:
