@@ -26,7 +26,7 @@ from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.errors import SketchError
 from stackitup_drake.sketch.block_types import TypeFit, assign_types, colour_distances, size_errors
 from stackitup_drake.sketch.model import Sketch, SketchBox
-from stackitup_drake.sketch.raster import RasterResult, detect_boxes
+from stackitup_drake.sketch.raster import RasterResult, detect_boxes, estimate_rotation, load_image, normalise_light
 from stackitup_drake.sketch.vector import VectorSketch, load_vector
 
 _IMAGE_MAGIC = (
@@ -239,13 +239,19 @@ def write_detections_png(sketch: Sketch, image_path: str | Path | None, out_path
                          library: BlockLibrary | None = None) -> None:
     """Draw the sketch's boxes (outline, id, type, confidence) over the image, or on white for a vector
     sketch, and write a PNG atomically. The picture is scaled to 800-1600 px on its long side to stay readable.
+    A turned page is shown straightened, in the frame the boxes are in (the turn is noted in a corner).
     """
     boxes = sketch.boxes_px()
+    note = ""
     if image_path is not None:
-        img = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
-        if img is None:
-            raise SketchError(f"{image_path}: cannot decode the image")
-        offset = np.zeros(2)
+        img, f_img, _ = load_image(image_path, work_side=1600)
+        boxes = (boxes + 0.5) / f_img - 0.5
+        angle, _ = estimate_rotation(normalise_light(img))
+        if angle:
+            h, w = img.shape[:2]
+            turn = cv2.getRotationMatrix2D(((w - 1) / 2, (h - 1) / 2), -angle, 1.0)
+            img = cv2.warpAffine(img, turn, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            note = f"page straightened by {-angle:+.1f} deg"
     else:
         lo = boxes[:, :2].min(axis=0) if len(boxes) else np.zeros(2)
         hi = boxes[:, 2:].max(axis=0) if len(boxes) else np.ones(2)
@@ -274,6 +280,9 @@ def write_detections_png(sketch: Sketch, image_path: str | Path | None, out_path
         y = int(np.clip(p0[1] + th + thick + 3, th + 2, img.shape[0] - base - 2))
         cv2.rectangle(img, (x - 2, y - th - 2), (x + tw + 2, y + base), (255, 255, 255), -1)
         cv2.putText(img, label, (x, y), cv2.FONT_HERSHEY_SIMPLEX, font_scale, (30, 30, 30), 1, cv2.LINE_AA)
+    if note:
+        cv2.putText(img, note, (8, img.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, font_scale, (90, 90, 90), 1,
+                    cv2.LINE_AA)
     _write_png_atomic(out_path, img)
 
 
