@@ -10,6 +10,7 @@ paper drawn by ``stackitup_drake.sketch.render`` from *other* block libraries (o
 on plain and lined paper and as photos, scored the same way against the boxes as drawn.
 
 Acceptance targets: recall and precision >= 98 %, type accuracy >= 98 % labelled and >= 90 % ink-only,
+>= 95 % of the front-view relations among the manifest boxes also hold among the detected boxes,
 <= 0.5 s per sketch.
 """
 
@@ -34,7 +35,7 @@ from stackitup_drake.errors import SketchError  # noqa: E402
 from stackitup_drake.sketch.reader import read_sketch_detailed  # noqa: E402
 
 IOU_MATCH = 0.5
-TARGETS = {"recall": 0.98, "precision": 0.98, "type_labelled": 0.98, "type_ink": 0.90, "time_s": 0.5}
+TARGETS = {"recall": 0.98, "precision": 0.98, "type_labelled": 0.98, "type_ink": 0.90, "relations": 0.95, "time_s": 0.5}
 
 
 def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -68,13 +69,34 @@ class FileResult:
     n_typed: int = 0
     seconds: float = 0.0
     mode: str = ""
+    n_rel: int = 0  # front-view relations among the true boxes
+    n_rel_kept: int = 0  # ... that also hold among the detected boxes
     problems: list[str] = field(default_factory=list)
 
 
-def relation_agreement(truth_boxes_m, found_boxes_m) -> float | None:
-    """PLACEHOLDER for the relations engineer: agreement of ``front_view_relations`` between the manifest's
-    ``boxes_m`` and the read boxes. Not part of this benchmark yet; returns None."""
-    return None
+def _front_view(boxes_px: np.ndarray) -> np.ndarray:
+    """Pixel boxes [x0, y0, x1, y1] (y down) as front-view boxes [x0, z0, x1, z1] (z up from the lowest
+    bottom, x from the centre of the whole drawing), the frame the table relations are read in."""
+    b = np.asarray(boxes_px, float).reshape(-1, 4)
+    out = np.stack([b[:, 0], -b[:, 3], b[:, 2], -b[:, 1]], axis=1)
+    out[:, [0, 2]] -= (out[:, 0].min() + out[:, 2].max()) / 2
+    out[:, [1, 3]] -= out[:, 1].min()
+    return out
+
+
+def relation_agreement(truth_px: np.ndarray, found_px: np.ndarray, pairs: list[tuple[int, int]]) -> tuple[int, int]:
+    """(kept, total): of the front-view relations among the manifest boxes whose blocks were all found, how
+    many also hold among the matching detected boxes."""
+    from stackitup_drake.relations import front_view_relations
+
+    if len(truth_px) == 0:
+        return 0, 0
+    to_found = dict(pairs)
+    truth = front_view_relations(_front_view(truth_px))
+    found = front_view_relations(_front_view(found_px)) if len(found_px) else set()
+    wanted = [(name, args) for name, args in truth if all(a == "table" or a in to_found for a in args)]
+    kept = sum((name, tuple(a if a == "table" else to_found[a] for a in args)) in found for name, args in wanted)
+    return kept, len(wanted)
 
 
 def score_file(path: Path, truth: list[list], labelled: bool, group: str, library: BlockLibrary) -> FileResult:
@@ -94,6 +116,7 @@ def score_file(path: Path, truth: list[list], labelled: bool, group: str, librar
     true_boxes = np.array([t[1:] for t in truth], float)
     pairs = match(true_boxes, sketch.boxes_px())
     res.n_matched = len(pairs)
+    res.n_rel_kept, res.n_rel = relation_agreement(true_boxes, sketch.boxes_px(), pairs)
     matched_true = {r for r, _ in pairs}
     matched_found = {c for _, c in pairs}
     for r, c in pairs:
@@ -236,8 +259,11 @@ def summarise(results: list[FileResult], title: str) -> dict[str, float]:
         "type_ink": sum(r.n_typed for r in ink) / max(1, sum(r.n_matched for r in ink)),
         "time_s": float(np.mean([r.seconds for r in results])),
         "time_max_s": float(np.max([r.seconds for r in results])),
+        "relations": sum(r.n_rel_kept for r in results) / max(1, sum(r.n_rel for r in results)),
     }
     print(f"type accuracy: labelled {summary['type_labelled']:.1%}, ink-only {summary['type_ink']:.1%}")
+    print(f"front-view relations among the true boxes that also hold among the detected ones: "
+          f"{summary['relations']:.1%} ({sum(r.n_rel_kept for r in results)} of {sum(r.n_rel for r in results)})")
     print(f"parse time: mean {summary['time_s']:.3f} s, max {summary['time_max_s']:.3f} s per sketch")
     failures = [r for r in results if r.problems]
     if failures:

@@ -45,7 +45,7 @@ class ParseResult:
         colors = {t.name: t.color for t in self.library}
         with staged_output(out_dir) as stage:
             write_json_atomic(stage / "sketch.json", self.sketch.to_dict())
-            write_detections_png(self.sketch, image, stage / "detections.png")
+            write_detections_png(self.sketch, image, stage / "detections.png", self.library)
             self.graph.save(stage / "graph.json")
             if shutil.which("dot"):
                 self.graph.write_svg(stage / "graph.svg", colors)

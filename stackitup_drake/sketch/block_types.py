@@ -28,7 +28,10 @@ from stackitup_drake.errors import SketchError
 # Log-size error that costs one unit: hand-drawn blocks are off by ~10-15 % per side.
 SIGMA_LOG = 0.15
 # Colour distances (CIEDE2000, k_L = 2).
-COLOUR_MATCH_MAX = 30.0  # beyond this from every library colour, an outline colour belongs to no type
+# Beyond this CIEDE2000 distance from every library colour, an outline belongs to no type. Outlines read
+# from the dev scans and rendered photos lie within 8.3 of their type's colour; CIEDE2000 saturates for
+# large differences (yellow vs green is only 25), so the bound must stay well below 30.
+COLOUR_MATCH_MAX = 18.0
 NEUTRAL_CHROMA = 14.0  # an outline less colourful than this is dark ink / pencil, unless a library colour is close
 NEUTRAL_MATCH_MAX = 12.0  # ... within this
 
