@@ -66,6 +66,34 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return EXIT_INTERRUPTED if report.interrupted else 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    import time
+
+    from stackitup_drake.diffusion.sampler import default_weights_dir
+    from stackitup_drake.diffusion.train import TrainConfig, train_relation
+    from stackitup_drake.errors import StackitupError
+    from stackitup_drake.relations import ALL_RELATIONS
+
+    datasets = args.datasets
+    relations = args.relations or [r for r in ALL_RELATIONS if (datasets / f"{r}.npz").exists()]
+    unknown = sorted(set(relations) - set(ALL_RELATIONS))
+    if unknown:
+        raise StackitupError(f"unknown relations: {', '.join(unknown)}")
+    missing = [r for r in relations if not (datasets / f"{r}.npz").exists()]
+    if not relations or missing:
+        raise StackitupError(f"{datasets}: no dataset for {', '.join(missing) or 'any relation'}; "
+                             f"run `stackitup generate --out {datasets}` first")
+    weights = args.out or default_weights_dir()
+    cfg = TrainConfig(steps=args.steps, seed=args.seed, device=args.device, batch_size=args.batch_size)
+    start = time.perf_counter()
+    for k, rel in enumerate(relations, 1):
+        summary = train_relation(rel, datasets, weights, args.work_dir, cfg)
+        print(f"[{k}/{len(relations)}] {rel}: loss {summary['final_loss']:.4f} after {summary['steps']} steps "
+              f"({summary['train_examples']} examples, {summary['seconds_this_run']:.0f} s)", flush=True)
+    print(f"trained {len(relations)} models in {time.perf_counter() - start:.0f} s; weights in {weights}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stackitup",
@@ -110,6 +138,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p.add_argument("--ray-address", help="run on this Ray cluster instead (e.g. 'auto' or 'ray://host:10001')")
     p.set_defaults(func=_cmd_generate)
+
+    p = sub.add_parser(
+        "train",
+        help="train the per-relation diffusion models on the generated datasets (seeded, resumable)",
+        description="Train one denoiser per relation type. Interrupted runs resume from the checkpoints in "
+        "--work-dir; finished weights go to --out (default: the package's weights folder).",
+    )
+    p.add_argument("--relations", nargs="+", metavar="RELATION", help="only these relations (default: all)")
+    p.add_argument("--steps", type=int, default=20000, help="optimiser steps per model (default 20000)")
+    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--datasets", type=Path, default=Path("out/datasets"), help="from `stackitup generate`")
+    p.add_argument("--out", type=Path, help="weights folder (default: the package's)")
+    p.add_argument("--work-dir", type=Path, default=Path("out/training"), help="checkpoints and loss logs")
+    p.set_defaults(func=_cmd_train)
     return parser
 
 

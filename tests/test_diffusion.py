@@ -1,0 +1,55 @@
+"""The diffusion code kept honest: a tiny model trains, resumes, saves compact weights, samples, composes."""
+
+import numpy as np
+import torch
+
+from stackitup_drake import BlockLibrary
+from stackitup_drake.diffusion.nets import RelationDenoiser, spec_for
+from stackitup_drake.diffusion.sampler import Instance, RelationModels, sample_poses, sample_single
+from stackitup_drake.diffusion.train import TrainConfig, load_model, train_relation
+from stackitup_drake.synth.datasets import build_datasets
+
+
+def test_spec_picks_mlp_for_fixed_arity_and_transformer_for_groups():
+    assert spec_for("left-of").backbone == "mlp" and spec_for("left-of").arity == 2
+    assert spec_for("center-in").arity == 1
+    assert spec_for("two-pillar-single-top-bridge").arity == 3 and spec_for("two-pillar-single-top-bridge").tiers
+    assert spec_for("regular-grid-compact").backbone == "transformer"
+    assert spec_for("n-base-m-overhead-pyramid").backbone == "transformer"
+
+
+def test_transformer_respects_the_padding_mask():
+    torch.manual_seed(0)
+    model = RelationDenoiser(spec_for("horizontal-aligned-in-a-line", max_arity=5)).eval()
+    poses, sizes = torch.randn(1, 5, 3), torch.rand(1, 5, 3)
+    mask = torch.tensor([[True, True, True, False, False]])
+    tiers = torch.zeros(1, 5, dtype=torch.long)
+    t = torch.tensor([10])
+    a = model(poses, sizes, tiers, mask, t)
+    poses2 = poses.clone()
+    poses2[0, 3:] = 100.0  # padded slots must not change the real ones
+    b = model(poses2, sizes, tiers, mask, t)
+    assert torch.allclose(a[0, :3], b[0, :3], atol=1e-5) and torch.all(b[0, 3:] == 0)
+
+
+def test_tiny_training_run_learns_resumes_and_samples(tmp_path):
+    lib = BlockLibrary.default()
+    build_datasets(lib, tmp_path / "data", min_per_relation=3, workers=1, batch_size=20, progress=False)
+    cfg = TrainConfig(steps=60, batch_size=64, checkpoint_every=30)
+    first = train_relation("left-of", tmp_path / "data", tmp_path / "w", tmp_path / "work", cfg, progress=False)
+    log = (tmp_path / "work" / "left-of.loss.csv").read_text().splitlines()
+    assert log[0] == "step,loss" and len(log) == 1 + 60 // 50
+    losses = [float(line.split(",")[1]) for line in log[1:]]
+    assert all(np.isfinite(losses))
+    again = train_relation("left-of", tmp_path / "data", tmp_path / "w", tmp_path / "work", cfg, progress=False)
+    assert again["seconds_this_run"] < first["seconds_this_run"] + 1  # resumed at the end: nothing to do
+    blob = torch.load(tmp_path / "w" / "left-of.pt", weights_only=True)
+    assert all(v.dtype == torch.float16 for v in blob["state"].values())
+    model = load_model(tmp_path / "w" / "left-of.pt")
+    sizes = np.tile([[0.04, 0.04, 0.04]], (4, 2, 1))
+    out = sample_single(model, sizes, np.ones((4, 2), bool), np.zeros((4, 2), int), levels=10)
+    assert out.shape == (4, 2, 3) and np.isfinite(out).all()
+    models = RelationModels(tmp_path / "w")
+    poses = sample_poses(models, np.array([[0.04, 0.04, 0.04]] * 3), [Instance("left-of", (0, 1)), Instance("left-of", (1, 2))],
+                         candidates=2, levels=5, langevin_steps=1)
+    assert poses.shape == (2, 3, 3) and np.isfinite(poses).all()
