@@ -1,0 +1,52 @@
+"""Raw samples of each single-relation diffusion model (before any refinement): how often they satisfy
+their relation, by its classifier, on held-out geometries (structures not seen in training).
+
+    python benchmarks/relation_models.py [--datasets out/datasets] [--weights DIR] [--n 500] [--levels 100]
+
+Target: >= 95 % for every relation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import torch
+
+from stackitup_drake.diffusion.evaluate import held_out_satisfaction
+from stackitup_drake.diffusion.sampler import RelationModels
+from stackitup_drake.relations import ALL_RELATIONS
+from stackitup_drake.synth.datasets import RelationDataset
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--datasets", type=Path, default=Path("out/datasets"))
+    ap.add_argument("--weights", type=Path, help="weights folder (default: the package's)")
+    ap.add_argument("--n", type=int, default=500, help="held-out examples per relation")
+    ap.add_argument("--levels", type=int, default=100, help="sampling steps")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    torch.set_num_threads(2)
+    models = RelationModels(args.weights)
+    rates = {}
+    print(f"{'relation':<36}{'model':>12}{'held-out satisfied':>20}{'seconds':>9}")
+    for rel in ALL_RELATIONS:
+        if rel not in models:
+            print(f"{rel:<36}{'(no weights)':>12}")
+            continue
+        start = time.perf_counter()
+        model = models[rel]
+        rate = held_out_satisfaction(model, RelationDataset.load(args.datasets / f"{rel}.npz"), args.n, args.seed,
+                                     args.levels)
+        rates[rel] = rate
+        print(f"{rel:<36}{model.spec.backbone:>12}{rate:>20.1%}{time.perf_counter() - start:>9.1f}", flush=True)
+    if rates:
+        below = [r for r, v in rates.items() if v < 0.95]
+        print(f"\n{len(rates)} models; mean {sum(rates.values()) / len(rates):.1%}; min {min(rates.values()):.1%}; "
+              f"below 95 %: {', '.join(below) or 'none'}")
+
+
+if __name__ == "__main__":
+    main()
