@@ -1,0 +1,315 @@
+"""Agreement of the two stability judges (LP vs Drake simulation) on random block structures.
+
+    python benchmarks/judge_agreement.py --n 500 --seed 0 --workers 2
+    python benchmarks/judge_agreement.py --knife-edge     # the measurement behind lp.py's knife-edge model
+
+Structures come from ``random_structure(rng)`` (walls and rows of bridges of 2-30 blocks, towers of 2-12
+and cantilevers of 3-8, from the default library); about half are perturbations of LP-stable ones
+(horizontal shifts of 2 mm to 2 cm), so that many sit near a knife edge. A later generator built from the paper's stability patterns
+can replace ``random_structure``: any function ``rng -> (family, Structure)`` works.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from tqdm import tqdm
+
+from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.errors import StructureError
+from stackitup_drake.io import write_json_atomic
+from stackitup_drake.stability.geometry import validate_structure
+from stackitup_drake.stability.lp import lp_stability
+from stackitup_drake.stability.sim import simulate
+
+LIBRARY = BlockLibrary.default()
+Source = Callable[[np.random.Generator], tuple[str, Structure]]
+
+
+# ---------------------------------------------------------------- random structures
+
+
+def drop(blocks: list[Block], type_name: str, x: float, y: float) -> Block:
+    """Add a block of ``type_name`` centred at (x, y), resting on whatever is highest beneath it."""
+    size = np.array(LIBRARY[type_name].size)
+    lo, hi = np.array([x, y]) - size[:2] / 2, np.array([x, y]) + size[:2] / 2
+    bottom = max(
+        [b.hi[2] for b in blocks if (np.minimum(hi, b.hi[:2]) - np.maximum(lo, b.lo[:2]) > 0).all()], default=0.0
+    )
+    block = Block(len(blocks), type_name, size, [x, y, bottom + size[2] / 2])
+    blocks.append(block)
+    return block
+
+
+def _offset(rng: np.random.Generator, half_width: float, risky: bool) -> float:
+    """A horizontal offset of a block on its support: well inside, or (risky) anywhere up to past the edge."""
+    return float(rng.uniform(-1.1, 1.1) * half_width if risky else rng.normal(0, 0.2 * half_width))
+
+
+# Single towers stop at 12 blocks: taller ones of random blocks are nothing like the structures sketches
+# describe, and merely topple.
+TALLEST = 12
+
+
+def tower(rng: np.random.Generator, n: int) -> Structure:
+    """A stack of random blocks; at most one of them (a third of the time) placed anywhere up to past the edge."""
+    n = min(n, TALLEST)
+    risky = int(rng.integers(1, n)) if n > 1 and rng.random() < 0.35 else -1
+    blocks: list[Block] = []
+    x = y = 0.0
+    for k in range(n):
+        under = blocks[-1].size / 2 if blocks else np.zeros(3)
+        x, y = x + _offset(rng, under[0], k == risky), y + _offset(rng, under[1], False)
+        drop(blocks, rng.choice(["cube_s", "cube_l", "block", "column", "bar", "board"]), x, y)
+    return Structure(blocks)
+
+
+def wall(rng: np.random.Generator, n: int) -> Structure:
+    """Courses of one brick type, in stack bond, running bond or an odd overlap, at most 6 courses."""
+    brick = rng.choice(["block", "cube_l", "cube_s", "bar"])
+    width = LIBRARY[brick].size[0]
+    per_course = max(int(np.ceil(n / 6)), int(rng.integers(2, 7)))
+    bond = rng.choice([0.0, 0.5, rng.uniform(0.2, 0.8)])
+    blocks: list[Block] = []
+    for k in range(n):
+        course, slot = divmod(k, per_course)
+        drop(blocks, brick, (slot + bond * (course % 2)) * width, 0.0)
+    return Structure(blocks)
+
+
+def bridge(rng: np.random.Generator, n: int) -> Structure:
+    """Bridges of two pillars and a beam, up to 3 stacked on each other, the stacks side by side."""
+    blocks: list[Block] = []
+    base_x = 0.0
+    while len(blocks) < n:
+        for _ in range(int(rng.integers(1, 4))):
+            beam = rng.choice(["long", "board", "bar"])
+            span = LIBRARY[beam].size[0] * rng.uniform(0.45, 0.85)
+            pillar = rng.choice(["cube_s", "cube_l", "column", "block", "tall"])
+            counts = rng.integers(1, 3, size=2) if rng.random() < 0.1 else np.full(2, rng.integers(1, 3))
+            for x, count in zip((base_x - span / 2, base_x + span / 2), counts):
+                for _ in range(int(count)):
+                    drop(blocks, pillar, x + rng.normal(0, 0.003), 0.0)
+            drop(blocks, beam, base_x + rng.normal(0, 0.01), 0.0)
+        base_x += 0.3
+    return Structure(blocks[:n])
+
+
+def cantilever(rng: np.random.Generator, n: int) -> Structure:
+    """A beam overhanging a pillar, balanced by up to 5 loads: each goes on the back end while the beam and
+    its loads lean forward over the pillar's centre, else on the overhang."""
+    blocks: list[Block] = []
+    pillar = rng.choice(["cube_l", "tall", "column", "block"])
+    for _ in range(int(rng.integers(1, 3))):
+        drop(blocks, pillar, 0.0, 0.0)
+    beam = rng.choice(["long", "board", "bar"])
+    half = LIBRARY[beam].size[0] / 2
+    beam_x = rng.uniform(0.1, 0.5) * half
+    loads = [drop(blocks, beam, beam_x, 0.0)]
+    for _ in range(min(n - len(blocks), 5)):
+        mass = np.array([LIBRARY[b.type].mass for b in loads])
+        lean = np.dot(mass, [b.position[0] for b in loads]) / mass.sum()
+        side = -1 if lean > 0 else 1
+        x = beam_x + side * rng.uniform(0.3, 0.95) * half
+        loads.append(drop(blocks, rng.choice(["cube_s", "cube_l", "block"]), x, 0.0))
+    return Structure(blocks)
+
+
+FAMILIES = {"tower": tower, "wall": wall, "bridge": bridge, "cantilever": cantilever}
+
+
+def perturb(rng: np.random.Generator, structure: Structure, tries: int = 20) -> Structure | None:
+    """The structure with a few blocks shifted horizontally by 2 mm to 2 cm (None if every try collides)."""
+    for _ in range(tries):
+        blocks = [Block(b.id, b.type, b.size.copy(), b.position.copy()) for b in structure.blocks]
+        for b in rng.choice(blocks, size=int(rng.integers(1, min(3, len(blocks)) + 1)), replace=False):
+            axis = 1 if rng.random() < 0.25 else 0  # mostly in the sketch's plane
+            b.position[axis] += rng.choice([-1, 1]) * np.exp(rng.uniform(np.log(0.002), np.log(0.02)))
+        candidate = Structure(blocks)
+        try:
+            validate_structure(candidate)
+        except StructureError:
+            continue
+        return candidate
+    return None
+
+
+def random_structure(rng: np.random.Generator, min_blocks: int = 2, max_blocks: int = 30) -> tuple[str, Structure]:
+    """One random structure and its family; about half are perturbed LP-stable structures."""
+    while True:
+        family = rng.choice(list(FAMILIES))
+        n = int(np.exp(rng.uniform(np.log(min_blocks), np.log(max_blocks + 1))))
+        structure = FAMILIES[family](rng, n)
+        if rng.random() < 0.5:
+            return str(family), structure
+        if lp_stability(structure, LIBRARY).stable:  # else draw again: perturb only stable structures
+            shaken = perturb(rng, structure)
+            if shaken is not None:
+                return f"{family}+shift", shaken
+
+
+# ---------------------------------------------------------------- knife edge (tunes lp.py's margin model)
+
+KNIFE_CASES = [  # (base type, top type, blocks stacked on top, axis of the offset)
+    ("cube_l", "cube_l", 1, 0), ("cube_l", "cube_l", 2, 0), ("cube_l", "cube_l", 4, 0), ("cube_l", "cube_s", 1, 0),
+    ("cube_l", "cube_s", 3, 0), ("cube_s", "cube_s", 1, 0), ("cube_s", "cube_s", 3, 0), ("block", "block", 1, 0),
+    ("block", "block", 3, 0), ("block", "block", 1, 1), ("block", "block", 3, 1), ("cube_l", "tall", 1, 0),
+    ("tall", "cube_l", 1, 0), ("tall", "board", 1, 0), ("cube_l", "bar", 1, 0), ("cube_l", "bar", 2, 0),
+    ("board", "cube_l", 1, 1), ("board", "cube_l", 2, 0), ("tall", "tall", 1, 0), ("column", "column", 1, 0),
+    ("column", "column", 3, 0), ("cube_l", "board", 1, 1), ("cube_l", "long", 1, 1),
+]
+
+
+def offset_stack(base: str, top: str, k: int, axis: int, inside: float) -> Structure:
+    """``k`` blocks of type ``top`` stacked on a ``base`` block, their centres ``inside`` m in from its edge."""
+    base_size, top_size = np.array(LIBRARY[base].size), np.array(LIBRARY[top].size)
+    blocks = [Block(0, base, base_size, [0, 0, base_size[2] / 2])]
+    x = np.zeros(2)
+    x[axis] = base_size[axis] / 2 - inside
+    for i in range(k):
+        blocks.append(Block(i + 1, top, top_size, [x[0], x[1], base_size[2] + top_size[2] * (i + 0.5)]))
+    return Structure(blocks)
+
+
+def knife_edge(stands: Callable[[float], bool], resolution: float = 1e-4) -> float:
+    """The smallest distance inside the edge at which ``stands(distance)`` holds, by bisection."""
+    lo, hi = 0.0, 0.004
+    while not stands(hi):
+        lo, hi = hi, 2 * hi
+    while hi - lo > resolution:
+        mid = (lo + hi) / 2
+        lo, hi = (lo, mid) if stands(mid) else (mid, hi)
+    return (lo + hi) / 2
+
+
+def _knife_row(case: tuple[str, str, int, int]) -> tuple[float, float]:
+    sim = knife_edge(lambda d: simulate(offset_stack(*case, d), LIBRARY).stable)
+    lp = knife_edge(lambda d: lp_stability(offset_stack(*case, d), LIBRARY).stable, resolution=1e-5)
+    return sim, lp
+
+
+def run_knife_edge(workers: int) -> None:
+    with multiprocessing.Pool(workers) as pool:
+        rows = list(tqdm(pool.imap(_knife_row, KNIFE_CASES), total=len(KNIFE_CASES), desc="knife edges"))
+    sim, lp = (np.array(v) * 1000 for v in zip(*rows))
+    print(f"{'stack':30s} {'sim mm':>7s} {'LP mm':>7s}")
+    for case, s, p in zip(KNIFE_CASES, sim, lp):
+        print(f"{'%d %s on %s, %s' % (case[2], case[1], case[0], 'xy'[case[3]]):30s} {s:7.2f} {p:7.2f}")
+    err = lp - sim
+    print(f"LP - sim: mean {err.mean():+.2f} mm, RMS {np.sqrt((err ** 2).mean()):.2f} mm, max |.| {abs(err).max():.2f} mm")
+    print(f"one constant margin ({sim.mean():.2f} mm): RMS {sim.std():.2f} mm, max |.| {abs(sim - sim.mean()).max():.2f} mm")
+    # Refit: the margin is linear in the P-delta term, which is the LP margin less its base.
+    from stackitup_drake.stability.lp import KNIFE_EDGE_BASE, KNIFE_EDGE_PDELTA
+
+    term = (lp - KNIFE_EDGE_BASE * 1000) / KNIFE_EDGE_PDELTA
+    (base, pdelta), *_ = np.linalg.lstsq(np.stack([np.ones_like(term), term], axis=1), sim, rcond=None)
+    print(f"least-squares fit: KNIFE_EDGE_BASE = {base / 1000:.3g}, KNIFE_EDGE_PDELTA = {pdelta:.3g}")
+
+
+# ---------------------------------------------------------------- agreement
+
+
+@dataclass(frozen=True)
+class Verdicts:
+    index: int
+    family: str
+    structure: Structure
+    lp_falling: frozenset[int]
+    sim_falling: frozenset[int]
+    sim_cpu: float
+
+
+def judge(task: tuple[int, int, Source]) -> Verdicts:
+    seed, index, source = task
+    family, structure = source(np.random.default_rng([seed, index]))
+    lp = lp_stability(structure, LIBRARY)
+    sim = simulate(structure, LIBRARY)
+    return Verdicts(index, family, structure, frozenset(lp.falling), frozenset(sim.falling), sim.cpu_seconds)
+
+
+def agreement_table(results: list[Verdicts]) -> str:
+    """Per family: structures and blocks on which the judges agree, and how they disagree."""
+    head = (
+        f"{'family':18s} {'structs':>7s} {'agree':>7s} {'LP-only stable':>14s} {'sim-only stable':>15s}"
+        f" {'blocks':>7s} {'agree':>7s} {'LP-only stays':>13s} {'sim-only stays':>14s}"
+    )
+    lines = [head, "-" * len(head)]
+    groups = sorted({r.family for r in results}) + ["all"]
+    for family in groups:
+        rs = [r for r in results if family in ("all", r.family)]
+        lp_ok = np.array([not r.lp_falling for r in rs])
+        sim_ok = np.array([not r.sim_falling for r in rs])
+        n_blocks = sum(len(r.structure) for r in rs)
+        lp_only = sum(len(r.sim_falling - r.lp_falling) for r in rs)  # LP says stays, sim says falls
+        sim_only = sum(len(r.lp_falling - r.sim_falling) for r in rs)
+        lines.append(
+            f"{family:18s} {len(rs):7d} {100 * (lp_ok == sim_ok).mean():6.1f}% {(lp_ok & ~sim_ok).sum():14d}"
+            f" {(~lp_ok & sim_ok).sum():15d} {n_blocks:7d} {100 * (1 - (lp_only + sim_only) / n_blocks):6.1f}%"
+            f" {lp_only:13d} {sim_only:14d}"
+        )
+    return "\n".join(lines)
+
+
+def lp_timings(seed: int, sizes: tuple[int, ...] = (5, 10, 30, 100), count: int = 20, repeats: int = 5) -> str:
+    """Median and 90th-percentile LP wall time over ``count`` random structures of each size."""
+    rng = np.random.default_rng(seed)
+    lines = [f"{'blocks':>6s} {'median ms':>9s} {'p90 ms':>7s} {'unstable':>8s}"]
+    for n in sizes:
+        times, unstable = [], 0
+        for _ in range(count):
+            structure = FAMILIES[rng.choice(["tower", "wall", "bridge"])](rng, n)
+            unstable += not lp_stability(structure, LIBRARY).stable
+            for _ in range(repeats):
+                start = time.perf_counter()
+                lp_stability(structure, LIBRARY)
+                times.append(time.perf_counter() - start)
+        lines.append(
+            f"{n:6d} {1000 * np.median(times):9.2f} {1000 * np.percentile(times, 90):7.2f} {unstable:5d}/{count}"
+        )
+    return "\n".join(lines)
+
+
+def run_agreement(n: int, seed: int, workers: int, source: Source = random_structure, dump: str | None = None) -> None:
+    tasks = [(seed, i, source) for i in range(n)]
+    with multiprocessing.Pool(workers) as pool:
+        results = list(tqdm(pool.imap_unordered(judge, tasks), total=n, desc="structures"))
+    results.sort(key=lambda r: r.index)
+    sizes = [len(r.structure) for r in results]
+    print(f"{n} structures (seed {seed}), {sum(sizes)} blocks, {min(sizes)}-{max(sizes)} per structure")
+    print(Counter(r.family for r in results))
+    print(agreement_table(results))
+    cpu = np.array([r.sim_cpu for r in results])
+    print(f"sim CPU: {cpu.sum() / sum(sizes):.3f} s per block (total {cpu.sum():.0f} s; worst structure "
+          f"{max(c / s for c, s in zip(cpu, sizes)):.2f} s per block)")
+    print(lp_timings(seed))
+    for r in results:
+        if r.lp_falling != r.sim_falling:
+            print(f"disagree #{r.index} {r.family} ({len(r.structure)} blocks): LP falling {sorted(r.lp_falling)}, "
+                  f"sim falling {sorted(r.sim_falling)}")
+            if dump:
+                write_json_atomic(Path(dump) / f"disagree_{seed}_{r.index}.json", r.structure.to_dict())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--n", type=int, default=500, help="number of random structures")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=2, help="processes judging in parallel")
+    parser.add_argument("--dump", help="write the structures the judges disagree on to this folder")
+    parser.add_argument("--knife-edge", action="store_true", help="measure the knife edge of both judges")
+    args = parser.parse_args()
+    if args.knife_edge:
+        run_knife_edge(args.workers)
+    else:
+        run_agreement(args.n, args.seed, args.workers, dump=args.dump)
+
+
+if __name__ == "__main__":
+    main()

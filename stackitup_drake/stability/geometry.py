@@ -1,0 +1,181 @@
+"""Geometry shared by the two stability judges: masses, physical plausibility and support contacts.
+
+Blocks are axis-aligned boxes; the table top is the plane z = 0. A *support contact* is the overlap
+rectangle between a block's bottom face and the top face of a block (or the table) just below it.
+Side contacts are not contacts here: both judges treat vertical faces as frictionless.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.errors import StructureError
+
+GRAVITY = 9.81
+# Pine-like wood, for blocks whose type is not in the library.
+DEFAULT_DENSITY = 600.0
+# A bottom face within 1 mm of a top face rests on it; overlaps of 1 mm or less in some axis are not
+# interpenetration (rounding in structure files and sketch grounding leaves sub-millimetre overlaps).
+CONTACT_TOL = 1e-3
+PENETRATION_TOL = 1e-3
+# The blocks' hydroelastic modulus in the simulator (sim.py); the LP models the compliance it brings.
+# Softer blocks lean: a slender tower sways over as a whole (at 3e7 Pa, 3 of 150 random structures
+# stood in the LP and fell in the simulator, two of them 40 cm towers on 3 cm deep bars); 1e8 Pa holds
+# them and is as stiff as the simulator stays accurate at a 1 ms step (1e9 Pa collapses columns).
+HYDROELASTIC_MODULUS = 1e8
+TABLE = -1  # the `lower` index of a contact with the table
+_MAX_NAMED = 5  # how many offending blocks or pairs an error message lists
+
+
+def block_masses(
+    structure: Structure, library: BlockLibrary | None = None, density: float = DEFAULT_DENSITY
+) -> np.ndarray:
+    """(N,) masses in kg: the library type's mass where the type is known, else density x volume."""
+    return np.array(
+        [
+            library[b.type].mass if library is not None and b.type in library else density * float(np.prod(b.size))
+            for b in structure.blocks
+        ]
+    )
+
+
+def validate_structure(structure: Structure, tol: float = PENETRATION_TOL) -> None:
+    """Raise StructureError for a structure that cannot exist: NaN, non-positive sizes, blocks below
+    the table top or interpenetrating blocks (overlapping by more than ``tol`` in every axis).
+    A block floating with nothing beneath it is allowed: it just falls."""
+    if not structure.blocks:
+        return
+    ids = np.array(structure.ids)
+    pos = np.array([b.position for b in structure.blocks], dtype=float)
+    size = np.array([b.size for b in structure.blocks], dtype=float)
+    bad = ~np.isfinite(pos).all(axis=1) | ~np.isfinite(size).all(axis=1)
+    if bad.any():
+        raise StructureError(f"blocks {_names(ids[bad])}: position or size is not a finite number")
+    bad = (size <= 0).any(axis=1)
+    if bad.any():
+        raise StructureError(f"blocks {_names(ids[bad])}: sizes must be positive")
+    lo, hi = pos - size / 2, pos + size / 2
+    bad = lo[:, 2] < -tol
+    if bad.any():
+        depth = ", ".join(f"{-z * 1000:.1f}" for z in lo[bad, 2][:_MAX_NAMED])
+        raise StructureError(f"blocks {_names(ids[bad])}: bottom below the table top (by {depth} mm)")
+    i, j = interpenetrating_pairs(lo, hi, tol)
+    if len(i):
+        pairs = ", ".join(f"{ids[a]}-{ids[b]}" for a, b in zip(i[:_MAX_NAMED], j[:_MAX_NAMED]))
+        more = f" and {len(i) - _MAX_NAMED} more" if len(i) > _MAX_NAMED else ""
+        raise StructureError(f"blocks interpenetrate (overlap > {tol * 1000:g} mm in x, y and z): {pairs}{more}")
+
+
+def interpenetrating_pairs(lo: np.ndarray, hi: np.ndarray, tol: float = PENETRATION_TOL) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i < j) of boxes whose overlap exceeds ``tol`` along all three axes."""
+    overlap = np.minimum(hi[:, None], hi[None]) - np.maximum(lo[:, None], lo[None])
+    hit = (overlap > tol).all(axis=2)
+    return np.nonzero(np.triu(hit, k=1))
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """K support rectangles: block ``upper[k]`` rests on block ``lower[k]`` (TABLE = -1) over the
+    rectangle ``lo[k]``..``hi[k]`` in (x, y). Indices are positions in ``structure.blocks``."""
+
+    upper: np.ndarray
+    lower: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.upper)
+
+
+def support_contacts(lo: np.ndarray, hi: np.ndarray, tol: float = CONTACT_TOL) -> Contacts:
+    """Support rectangles between bottom faces and the top faces within ``tol`` below or above them."""
+    xy_lo = np.maximum(lo[:, None, :2], lo[None, :, :2])  # [upper, lower]
+    xy_hi = np.minimum(hi[:, None, :2], hi[None, :, :2])
+    centre_z = (lo[:, 2] + hi[:, 2]) / 2
+    rests = (
+        (np.abs(lo[:, None, 2] - hi[None, :, 2]) <= tol)
+        & (centre_z[:, None] > centre_z[None, :])
+        & (xy_hi > xy_lo).all(axis=2)
+    )
+    upper, lower = np.nonzero(rests)
+    on_table = np.nonzero(lo[:, 2] <= tol)[0]
+    return Contacts(
+        upper=np.concatenate([upper, on_table]),
+        lower=np.concatenate([lower, np.full(len(on_table), TABLE)]),
+        lo=np.concatenate([xy_lo[upper, lower], lo[on_table, :2]]).reshape(-1, 2),
+        hi=np.concatenate([xy_hi[upper, lower], hi[on_table, :2]]).reshape(-1, 2),
+    )
+
+
+def carried_loads(contacts: Contacts, lo: np.ndarray, hi: np.ndarray, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mass each contact carries, (K,), and the centre of mass of the load each block carries, (N, 3).
+
+    A block carries its own mass and its share of what rests on it, and passes that load down to its
+    supports in proportion to the contact areas (a rough but linear stand-in for the statically
+    indeterminate force distribution). On a single support the load stands over its centre of mass, on
+    several it is taken to press on each at the centre of the contact rectangle, at its own height."""
+    n = len(lo)
+    area = np.prod(contacts.hi - contacts.lo, axis=1)
+    supported = np.zeros(n)
+    np.add.at(supported, contacts.upper, area)
+    fraction = area / supported[contacts.upper]
+    alone = (np.bincount(contacts.upper, minlength=n) == 1)[contacts.upper]
+    on_block = contacts.lower != TABLE
+    up, down, part = contacts.upper[on_block], contacts.lower[on_block], fraction[on_block]
+    rect_centre = ((contacts.lo + contacts.hi) / 2)[on_block]
+    own = mass[:, None] * np.concatenate([np.ones((n, 1)), (lo + hi) / 2], axis=1)  # mass and first moments
+    carried = own
+    for _ in range(n):  # the supports form a DAG: exact after (depth + 1) rounds
+        centre = carried[:, 1:] / carried[:, :1]
+        at = np.where(alone[on_block, None], centre[up, :2], rect_centre)
+        passed = (part * carried[up, 0])[:, None] * np.concatenate([np.ones((len(up), 1)), at, centre[up, 2:]], axis=1)
+        deeper = own.copy()
+        np.add.at(deeper, down, passed)
+        if np.array_equal(deeper, carried):
+            break
+        carried = deeper
+    return carried[contacts.upper, 0] * fraction, carried[:, 1:] / carried[:, :1]
+
+
+def upward_closure(contacts: Contacts, n: int) -> np.ndarray:
+    """(N, N) boolean: [i, j] is True when block j is block i or rests on it, directly or through others."""
+    reach = np.eye(n, dtype=bool)
+    on_block = contacts.lower != TABLE
+    reach[contacts.lower[on_block], contacts.upper[on_block]] = True
+    while True:  # each squaring doubles the length of the paths covered
+        longer = (reach.astype(np.int32) @ reach.astype(np.int32)) > 0
+        if (longer == reach).all():
+            return reach
+        reach = longer
+
+
+def rest_heights(lo: np.ndarray, hi: np.ndarray, contacts: Contacts) -> np.ndarray:
+    """(N,) bottom heights that make every block rest exactly on its highest support, bottom-up.
+
+    Structure files may leave sub-millimetre gaps and overlaps between stacked blocks; a compliant contact
+    model turns a 1 mm overlap into kilonewtons, so the simulator starts from these heights instead."""
+    bottom = lo[:, 2].copy()
+    height = hi[:, 2] - lo[:, 2]
+    for u in np.argsort(lo[:, 2], kind="stable"):
+        below = contacts.lower[contacts.upper == u]
+        if len(below):
+            bottom[u] = max(0.0 if b == TABLE else bottom[b] + height[b] for b in below)
+    return bottom
+
+
+def side_overlaps(lo: np.ndarray, hi: np.ndarray, tol: float = PENETRATION_TOL) -> np.ndarray:
+    """(N,) the largest horizontal overlap of each block with a side neighbour (0 where none): blocks
+    side by side whose faces overlap by no more than ``tol``, which is not interpenetration."""
+    overlap = np.minimum(hi[:, None], hi[None]) - np.maximum(lo[:, None], lo[None])
+    side = (overlap[..., 2] > tol) & (overlap[..., :2] > 0).all(axis=2)
+    np.fill_diagonal(side, False)
+    lateral = np.where(side, overlap[..., :2].min(axis=2), 0.0)
+    return lateral.max(axis=1) if len(lo) else np.zeros(0)
+
+
+def _names(ids: np.ndarray) -> str:
+    shown = ", ".join(str(int(v)) for v in ids[:_MAX_NAMED])
+    return shown + (f" and {len(ids) - _MAX_NAMED} more" if len(ids) > _MAX_NAMED else "")

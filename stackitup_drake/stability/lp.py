@@ -1,0 +1,255 @@
+"""The fast stability judge: rigid-block static equilibrium as a linear program (Whiting et al. 2009).
+
+Every support rectangle (see geometry.py) carries compression-only vertical forces at its four corners.
+With gravity the only load and frictionless side faces, each block needs three equations: vertical force
+and the two tipping moments about its centre of mass; the horizontal ones hold trivially.
+
+The structure stands iff A f = w has a solution f >= 0. Rather than solve that and then look for the
+reason, we solve its Farkas dual, Livesley's mechanism LP (Livesley 1978):
+
+    min w'y  s.t.  A'y >= 0,  -1 <= y <= 1,
+
+where y holds each block's vertical velocity and two tipping rates and A'y >= 0 says no contact corner
+interpenetrates. The optimum is 0 when the structure stands; otherwise y is a collapse mechanism and the
+blocks with nonzero y are falling. Blocks that rested only on falling blocks may stay put in that first
+mechanism (separation costs nothing), so the falling blocks are taken away and the rest judged again
+until nothing more moves: a block that loses its support falls with it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import highspy
+import numpy as np
+
+from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.stability.geometry import (
+    DEFAULT_DENSITY,
+    GRAVITY,
+    HYDROELASTIC_MODULUS,
+    TABLE,
+    Contacts,
+    block_masses,
+    carried_loads,
+    support_contacts,
+    upward_closure,
+    validate_structure,
+)
+
+# The knife edge. Rigid blocks tip when their centre of mass passes a support edge; the simulator's
+# compliant blocks tip earlier, by the distance at which the contact under a load W with its centre of
+# mass h above the contact can no longer resist the load's lean (a P-delta instability on an elastic
+# foundation of depth D and modulus E, contact line length L):
+#     margin = KNIFE_EDGE_BASE + KNIFE_EDGE_PDELTA * cbrt(W h D / (E L)).
+# Every support rectangle is shrunk by that margin on each side. Fitted to the simulator's knife edge,
+# bisected to 0.1 mm for 23 stacks of 1-4 blocks of 7 types on 6 base types (benchmarks/judge_agreement.py
+# --knife-edge): the simulator's knife edge is 0.7-2.8 mm, this model misses it by 0.1 mm RMS (at most
+# 0.2 mm) where one constant margin misses it by 0.55 mm RMS (at most 1.3 mm).
+KNIFE_EDGE_BASE = 0.20e-3
+KNIFE_EDGE_PDELTA = 1.71
+# Moment arms are divided by this length so that tipping rates and vertical velocities share one scale.
+_LENGTH_SCALE = 0.1
+_MOVING_TOL = 1e-7  # |y| above this (y is in [-1, 1]) is a moving block
+_WORK_TOL = 1e-9  # an optimum above -_WORK_TOL (weights are normalised to mean 1) means nothing moves
+
+
+@dataclass(frozen=True)
+class LPResult:
+    """The LP judge's verdict: ``falling`` holds block ids, ``stability`` the fraction that stand."""
+
+    stable: bool
+    stability: float
+    falling: list[int]
+
+
+def lp_stability(
+    structure: Structure,
+    library: BlockLibrary | None = None,
+    *,
+    density: float = DEFAULT_DENSITY,
+    modulus: float = HYDROELASTIC_MODULUS,
+    validate: bool = True,
+) -> LPResult:
+    """Judge ``structure`` by static equilibrium; masses from ``library`` types, else ``density``.
+    ``modulus`` is the simulator's hydroelastic modulus whose knife edge the LP reproduces."""
+    if validate:
+        validate_structure(structure)
+    n = len(structure)
+    if n == 0:
+        return LPResult(stable=True, stability=1.0, falling=[])
+    lo, hi = structure.lo_hi()
+    mass = block_masses(structure, library, density)
+    centre = (lo + hi) / 2
+    contacts = support_contacts(lo, hi)
+    standing = np.ones(n, dtype=bool)
+    while True:
+        live = between(contacts, standing)
+        carried, load_centre = carried_loads(live, lo, hi, mass)
+        margins = knife_edge_margins(live, lo, hi, carried, load_centre, modulus)
+        moving = mechanism(shrink(live, margins), centre, mass / mass.mean(), standing)
+        if not moving.any():
+            moving = sway(live, lo, hi, carried, load_centre, modulus)
+        if not moving.any():
+            break
+        standing &= ~moving
+    ids = np.array(structure.ids)
+    return LPResult(stable=bool(standing.all()), stability=float(standing.mean()), falling=ids[~standing].tolist())
+
+
+def knife_edge_margins(
+    contacts: Contacts, lo: np.ndarray, hi: np.ndarray, carried: np.ndarray, load_centre: np.ndarray, modulus: float
+) -> np.ndarray:
+    """(K, 2) margins (m) for the x and y edges of each rectangle: the P-delta knife edge (see top) under
+    the ``carried`` mass through the rectangle, its centre of mass at ``load_centre`` (see carried_loads)."""
+    lean = GRAVITY * carried * (load_centre[contacts.upper, 2] - lo[contacts.upper, 2])  # W h
+    line = (contacts.hi - contacts.lo)[:, ::-1]  # an x edge runs along y
+    return KNIFE_EDGE_BASE + KNIFE_EDGE_PDELTA * np.cbrt((lean * _depth(contacts, lo, hi) / modulus)[:, None] / line)
+
+
+def _depth(contacts: Contacts, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(K,) depth D of each contact's elastic foundation: half the thinnest side of each compliant block."""
+    half = (hi - lo).min(axis=1) / 2
+    return half[contacts.upper] + np.where(contacts.lower == TABLE, 0.0, half[np.maximum(contacts.lower, 0)])
+
+
+def sway(
+    contacts: Contacts, lo: np.ndarray, hi: np.ndarray, carried: np.ndarray, load_centre: np.ndarray, modulus: float
+) -> np.ndarray:
+    """(N,) mask of the blocks above the lowest joint of a tower that sways over (none: it stands).
+
+    A block on exactly one support is a compliant joint: leaning its load by a small angle t costs the
+    elastic moment k t, with k = (d - KNIFE_EDGE_BASE)^3 E L / (KNIFE_EDGE_PDELTA^3 D) the stiffness left
+    when the load's centre of mass is d inside the edge (the knife-edge model above, read backwards), and
+    gains the moment W h t of the load above. Joints stacked on each other lean together: the tower stands
+    iff K - G is positive definite, G[i, j] = W h of the higher of two joints one above the other (else 0).
+    With a single joint this is the knife-edge margin again; a slender tower of several joints close to
+    their margins sways over as a whole, as it does in the simulator."""
+    n = len(lo)
+    reach = upward_closure(contacts, n)
+    single = np.bincount(contacts.upper, minlength=n) == 1
+    # Towers only: the joint's block and everything on it stand on one support each (where a block rests
+    # on several, where its load goes depends on the whole structure's equilibrium, which the LP judges).
+    tower = single & ~(reach & ~single[None, :]).any(axis=1)
+    joint = np.nonzero(tower[contacts.upper])[0]
+    upper = contacts.upper[joint]
+    lean = GRAVITY * carried[joint] * (load_centre[upper, 2] - lo[upper, 2])  # W h
+    related = reach[np.ix_(upper, upper)]  # [i, j]: joint j is at or above joint i
+    coupling = np.maximum(np.where(related, lean[None, :], 0.0), np.where(related.T, lean[:, None], 0.0))
+    order = np.argsort(-lo[upper, 2], kind="stable")  # eliminate from the top down
+    depth = _depth(contacts, lo, hi)[joint]
+    for axis in (0, 1):
+        line = (contacts.hi - contacts.lo)[joint, 1 - axis]
+        centre = load_centre[upper, axis]
+        for inside in (contacts.hi[joint, axis] - centre, centre - contacts.lo[joint, axis]):
+            stiffness = np.maximum(inside - KNIFE_EDGE_BASE, 0.0) ** 3 * modulus * line / (KNIFE_EDGE_PDELTA**3 * depth)
+            if (stiffness > coupling.sum(axis=1)).all():
+                continue  # diagonally dominant, so positive definite
+            failed = _first_negative_pivot(np.diag(stiffness) - coupling, order)
+            if failed is not None:
+                return reach[upper[failed]]
+    return np.zeros(n, dtype=bool)
+
+
+def _first_negative_pivot(matrix: np.ndarray, order: np.ndarray) -> int | None:
+    """Symmetric Gaussian elimination in ``order``; the index of the first pivot <= 0, if any."""
+    m = matrix.copy()
+    for step, i in enumerate(order):
+        if m[i, i] <= 0:
+            return int(i)
+        rest = order[step + 1 :]
+        m[np.ix_(rest, rest)] -= np.outer(m[rest, i], m[i, rest]) / m[i, i]
+    return None
+
+
+def shrink(contacts: Contacts, margin: np.ndarray) -> Contacts:
+    """Rectangles moved in by ``margin`` ((K, 2) for x and y) on every side; narrower ones collapse onto
+    their centre line."""
+    mid = (contacts.lo + contacts.hi) / 2
+    return Contacts(
+        upper=contacts.upper,
+        lower=contacts.lower,
+        lo=np.minimum(contacts.lo + margin, mid),
+        hi=np.maximum(contacts.hi - margin, mid),
+    )
+
+
+def between(contacts: Contacts, standing: np.ndarray) -> Contacts:
+    """The contacts whose upper block and lower block (or the table) are both still standing."""
+    keep = standing[contacts.upper] & ((contacts.lower == TABLE) | standing[np.maximum(contacts.lower, 0)])
+    return Contacts(contacts.upper[keep], contacts.lower[keep], contacts.lo[keep], contacts.hi[keep])
+
+
+def mechanism(contacts: Contacts, centre: np.ndarray, weight: np.ndarray, mobile: np.ndarray) -> np.ndarray:
+    """(N,) mask of the ``mobile`` blocks that move in the optimal collapse mechanism (none: it stands).
+
+    The other blocks of ``contacts`` are held fixed; blocks in no contact are gone."""
+    n = len(centre)
+    start, index, value = _dual_rows(contacts.upper, contacts.lower, contacts.lo, contacts.hi, centre)
+    bound = np.repeat(mobile, 3).astype(float)
+    cost = np.zeros(3 * n)
+    cost[0::3] = weight * mobile
+    y, work = _solve(cost, -bound, bound, start, index, value)
+    if work > -_WORK_TOL:
+        return np.zeros(n, dtype=bool)
+    return np.abs(y.reshape(n, 3)).max(axis=1) > _MOVING_TOL
+
+
+def _dual_rows(
+    upper: np.ndarray, lower: np.ndarray, lo: np.ndarray, hi: np.ndarray, centre: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row-wise sparse A': one row per rectangle corner, the upward velocity of the upper block at the
+    corner minus that of the lower block (the table does not move). Variables per block b are
+    y[3b] = vertical velocity, y[3b+1] = rate about x, y[3b+2] = rate about y (scaled by _LENGTH_SCALE)."""
+    corner_x = np.stack([lo[:, 0], hi[:, 0], hi[:, 0], lo[:, 0]], axis=1).ravel()
+    corner_y = np.stack([lo[:, 1], lo[:, 1], hi[:, 1], hi[:, 1]], axis=1).ravel()
+    up, down = np.repeat(upper, 4), np.repeat(lower, 4)
+    on_block = down != TABLE
+    down_c = np.maximum(down, 0)
+
+    def velocity_terms(block: np.ndarray, sign: float) -> tuple[np.ndarray, np.ndarray]:
+        # Upward velocity at (x, y) of block b: vz + wx (y - cy) - wy (x - cx).
+        cols = 3 * block[:, None] + np.arange(3)
+        arm_y = (corner_y - centre[block, 1]) / _LENGTH_SCALE
+        arm_x = (corner_x - centre[block, 0]) / _LENGTH_SCALE
+        return cols, sign * np.stack([np.ones_like(arm_x), arm_y, -arm_x], axis=1)
+
+    up_cols, up_vals = velocity_terms(up, 1.0)
+    down_cols, down_vals = velocity_terms(down_c, -1.0)
+    cols = np.concatenate([up_cols, down_cols], axis=1)
+    vals = np.concatenate([up_vals, down_vals], axis=1)
+    used = np.concatenate([np.ones((len(up), 3), dtype=bool), np.repeat(on_block[:, None], 3, axis=1)], axis=1)
+    start = np.concatenate([[0], np.cumsum(used.sum(axis=1))])
+    return start, cols[used], vals[used]
+
+
+def _solve(
+    cost: np.ndarray, lower: np.ndarray, upper: np.ndarray, start: np.ndarray, index: np.ndarray, value: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """min cost'y s.t. rows(y) >= 0, lower <= y <= upper, with HiGHS; returns (y, optimum)."""
+    # The public highspy.Highs prints a banner on stdout at construction (from C, so it cannot be
+    # captured), which would corrupt the CLI's JSON; the pybind core class is the same solver, quiet.
+    h = highspy._core._Highs()
+    h.setOptionValue("output_flag", False)
+    # Measured on 5-100 block stacks: primal simplex without presolve is 1.5-2x faster than the defaults.
+    h.setOptionValue("presolve", "off")
+    h.setOptionValue("simplex_strategy", 4)
+    lp = highspy.HighsLp()
+    lp.num_col_ = len(cost)
+    lp.num_row_ = len(start) - 1
+    lp.col_cost_ = cost
+    lp.col_lower_ = lower
+    lp.col_upper_ = upper
+    lp.row_lower_ = np.zeros(lp.num_row_)
+    lp.row_upper_ = np.full(lp.num_row_, highspy.kHighsInf)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+    lp.a_matrix_.num_col_ = lp.num_col_
+    lp.a_matrix_.num_row_ = lp.num_row_
+    lp.a_matrix_.start_ = start
+    lp.a_matrix_.index_ = index
+    lp.a_matrix_.value_ = value
+    h.passModel(lp)
+    h.run()
+    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        raise RuntimeError(f"HiGHS could not solve the mechanism LP: {h.modelStatusToString(h.getModelStatus())}")
+    return np.asarray(h.getSolution().col_value), h.getInfo().objective_function_value

@@ -1,0 +1,215 @@
+"""The simulation judge, the final word on stability: the blocks stand under gravity in a Drake
+MultibodyPlant for ``duration`` seconds, and a block stays in place if its centre moved less than 1 cm and
+it turned less than 0.1 rad (5.7 degrees).
+
+Contact, as measured (see /work/shared/reference/stability.md and benchmarks/judge_agreement.py):
+box-box point contact collapses stacks, so blocks are compliant-hydroelastic boxes on a rigid-hydroelastic
+table, with the "lagged" (SAP-based) discrete contact solver. The faster alternative (small point-contact
+spheres on every block's 8 corners) was rejected: when neither block's corner lies in the contact rectangle
+(a 12 cm bar crossing a 5 cm cube) nothing touches and the top block falls through.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
+    AddContactMaterial,
+    AddRigidHydroelasticProperties,
+    Box,
+    Meshcat,
+    MeshcatVisualizer,
+    ProximityProperties,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import RigidBody, SpatialInertia
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.stability.geometry import (
+    DEFAULT_DENSITY,
+    HYDROELASTIC_MODULUS,
+    block_masses,
+    rest_heights,
+    side_overlaps,
+    support_contacts,
+    validate_structure,
+)
+
+TABLE_SIZE = (2.0, 2.0, 0.1)
+_GREY = (0.6, 0.6, 0.6)
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Contact and verdict settings. The defaults were tuned against the LP judge (see lp.py)."""
+
+    time_step: float = 1e-3
+    duration: float = 2.0
+    # See geometry.HYDROELASTIC_MODULUS; with 1e8 Pa the step must be 1 ms (at 2 ms a 20-block column drifts
+    # 5 mm and tall towers fall).
+    hydroelastic_modulus: float = HYDROELASTIC_MODULUS
+    friction: float = 0.6  # wood on wood
+    # Hunt-Crossley dissipation (s/m); damps the small bounces of blocks settling onto their supports.
+    dissipation: float = 5.0
+    # Collision boxes are this much narrower on each side than the blocks (plus half any side overlap):
+    # side-by-side blocks then do not touch at rest, as the LP assumes (frictionless sides), and the
+    # simulation of a wall is about 1.5x faster.
+    side_clearance: float = 1e-4
+    move_tol: float = 0.01  # metres
+    turn_tol: float = 0.1  # radians
+    density: float = DEFAULT_DENSITY  # kg/m^3 for blocks whose type is not in the library
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """The simulation judge's verdict; per-block arrays follow ``structure.blocks``."""
+
+    stable: bool
+    stability: float
+    falling: list[int]
+    displacement: np.ndarray = field(repr=False)  # metres
+    rotation: np.ndarray = field(repr=False)  # radians
+    cpu_seconds: float = 0.0
+
+
+@dataclass
+class BlockScene:
+    """A built diagram with the blocks on a table; ``bodies`` follows ``structure.blocks``."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    bodies: list[RigidBody]
+
+
+def plant_config(settings: SimSettings) -> MultibodyPlantConfig:
+    return MultibodyPlantConfig(
+        time_step=settings.time_step,
+        discrete_contact_approximation="lagged",
+        contact_model="hydroelastic_with_fallback",
+    )
+
+
+def _material(settings: SimSettings) -> ProximityProperties:
+    props = ProximityProperties()
+    AddContactMaterial(
+        dissipation=settings.dissipation,
+        friction=CoulombFriction(settings.friction, settings.friction),
+        properties=props,
+    )
+    return props
+
+
+def add_table(plant: MultibodyPlant, settings: SimSettings = SimSettings()) -> None:
+    """Weld a rigid-hydroelastic table to the world with its top face at z = 0."""
+    props = _material(settings)
+    AddRigidHydroelasticProperties(max(TABLE_SIZE), props)
+    X_WT = RigidTransform([0.0, 0.0, -TABLE_SIZE[2] / 2])
+    plant.RegisterCollisionGeometry(plant.world_body(), X_WT, Box(*TABLE_SIZE), "table", props)
+    plant.RegisterVisualGeometry(plant.world_body(), X_WT, Box(*TABLE_SIZE), "table", [0.8, 0.7, 0.55, 1.0])
+
+
+def add_blocks(
+    plant: MultibodyPlant,
+    structure: Structure,
+    masses: np.ndarray,
+    settings: SimSettings = SimSettings(),
+    library: BlockLibrary | None = None,
+    prefix: str = "block",
+) -> list[RigidBody]:
+    """Add each block as a free compliant-hydroelastic box body named ``{prefix}{id}``, by default posed at
+    ``rest_positions(structure)``; colours from the library where the type is known."""
+    bodies = []
+    lo, hi = structure.lo_hi()
+    clearance = settings.side_clearance + side_overlaps(lo, hi) / 2
+    for block, mass, position, inset in zip(structure.blocks, masses, rest_positions(structure), clearance):
+        body = plant.AddRigidBody(f"{prefix}{block.id}", SpatialInertia.SolidBoxWithMass(mass, *block.size))
+        props = _material(settings)
+        # The resolution hint is ignored for boxes (they are not tessellated finer).
+        AddCompliantHydroelasticProperties(float(max(block.size)), settings.hydroelastic_modulus, props)
+        collision = Box(*(block.size - [2 * inset, 2 * inset, 0.0]))
+        plant.RegisterCollisionGeometry(body, RigidTransform(), collision, "collision", props)
+        rgb = np.array(library[block.type].rgb) / 255 if library is not None and block.type in library else _GREY
+        plant.RegisterVisualGeometry(body, RigidTransform(), Box(*block.size), "visual", [*rgb, 1.0])
+        plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(position))
+        bodies.append(body)
+    return bodies
+
+
+def rest_positions(structure: Structure) -> np.ndarray:
+    """(N, 3) block centres with each block resting exactly on its highest support (see rest_heights)."""
+    lo, hi = structure.lo_hi()
+    positions = (lo + hi) / 2
+    positions[:, 2] += rest_heights(lo, hi, support_contacts(lo, hi)) - lo[:, 2]
+    return positions
+
+
+def build_scene(
+    structure: Structure,
+    library: BlockLibrary | None = None,
+    settings: SimSettings = SimSettings(),
+    meshcat: Meshcat | None = None,
+) -> BlockScene:
+    """The blocks of ``structure`` on a table in a finalized plant, optionally drawn in ``meshcat``."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(plant_config(settings), builder)
+    add_table(plant, settings)
+    bodies = add_blocks(plant, structure, block_masses(structure, library, settings.density), settings, library)
+    plant.Finalize()
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    return BlockScene(builder.Build(), plant, scene_graph, bodies)
+
+
+def simulate(
+    structure: Structure,
+    library: BlockLibrary | None = None,
+    settings: SimSettings = SimSettings(),
+    *,
+    html: str | Path | None = None,
+    validate: bool = True,
+) -> SimResult:
+    """Let the structure stand for ``settings.duration`` s and judge each block; ``html`` writes a
+    self-contained Meshcat replay there."""
+    start = time.process_time()
+    if validate:
+        validate_structure(structure)
+    if not structure.blocks:
+        return SimResult(True, 1.0, [], np.zeros(0), np.zeros(0), 0.0)
+    meshcat = Meshcat() if html is not None else None
+    scene = build_scene(structure, library, settings, meshcat)
+    simulator = Simulator(scene.diagram)
+    if meshcat is not None:
+        meshcat.StartRecording(set_visualizations_while_recording=False)
+    simulator.AdvanceTo(settings.duration)
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        Path(html).write_text(meshcat.StaticHtml(), encoding="utf-8")
+    context = scene.plant.GetMyContextFromRoot(simulator.get_context())
+    poses = [scene.plant.EvalBodyPoseInWorld(context, body) for body in scene.bodies]
+    start_positions = rest_positions(structure)
+    displacement = np.linalg.norm(np.array([X.translation() for X in poses]) - start_positions, axis=1)
+    rotation = np.array([X.rotation().ToAngleAxis().angle() for X in poses])
+    moved = (displacement >= settings.move_tol) | (rotation >= settings.turn_tol)
+    return SimResult(
+        stable=not moved.any(),
+        stability=float(1.0 - moved.mean()),
+        falling=[b.id for b, m in zip(structure.blocks, moved) if m],
+        displacement=displacement,
+        rotation=rotation,
+        cpu_seconds=time.process_time() - start,
+    )

@@ -1,0 +1,231 @@
+"""Both stability judges on hand-made structures with known answers, and the validation of structures.
+
+The simulation cases are small (2-5 blocks, about 0.3 s of CPU per block)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.errors import StructureError
+from stackitup_drake.stability import build_scene, lp_stability, simulate, validate_structure
+from stackitup_drake.stability.check import check_structure
+from stackitup_drake.stability.geometry import block_masses, rest_heights, support_contacts
+from stackitup_drake.stability.metrics import stability_score
+
+LIB = BlockLibrary.default()
+
+
+def stack(*specs: tuple[str, float, float]) -> Structure:
+    """Blocks of the default library, each (type, x, y) dropped onto whatever is highest beneath it."""
+    blocks: list[Block] = []
+    for type_name, x, y in specs:
+        size = np.array(LIB[type_name].size)
+        lo, hi = np.array([x, y]) - size[:2] / 2, np.array([x, y]) + size[:2] / 2
+        under = [b.hi[2] for b in blocks if (np.minimum(hi, b.hi[:2]) - np.maximum(lo, b.lo[:2]) > 0).all()]
+        blocks.append(Block(len(blocks), type_name, size, [x, y, max(under, default=0.0) + size[2] / 2]))
+    return Structure(blocks)
+
+
+# name -> (structure, ids of the blocks that fall). The bar is 12 cm long, the cube_l 5 cm wide.
+CASES = {
+    "single block": (stack(("cube_l", 0, 0)), []),
+    "straight column": (stack(*[("cube_l", 0, 0)] * 5), []),
+    "overhang, centre of mass beyond the edge": (stack(("cube_l", 0, 0), ("bar", 0.03, 0)), [1]),
+    "overhang, centre of mass inside": (stack(("cube_l", 0, 0), ("bar", 0.018, 0)), []),
+    "overhang, 0.5 mm inside: the knife edge": (stack(("cube_l", 0, 0), ("bar", 0.0245, 0)), [1]),
+    "bridge on two pillars": (stack(("tall", -0.08, 0), ("tall", 0.08, 0), ("long", 0, 0)), []),
+    # the right pillar is 5 cm shorter: the beam rests on the left one only, its centre 9 cm away
+    "beam on one of two pillars": (stack(("tall", -0.09, 0), ("column", 0.09, 0), ("long", 0, 0)), [2]),
+    # board centre 4 cm beyond the 2 cm pillar edge; the cube at -2.5 cm brings the pair's back inside
+    "cantilever with counterweight": (stack(("tall", 0, 0), ("board", 0.04, 0), ("cube_l", -0.025, 0)), []),
+    "cantilever without counterweight": (stack(("tall", 0, 0), ("board", 0.04, 0)), [1]),
+    "block floating in the air": (
+        Structure([Block(0, "cube_l", LIB["cube_l"].size, [0, 0, 0.025]), Block(1, "cube_s", [0.03] * 3, [0.2, 0, 0.1])]),
+        [1],
+    ),
+    # the board tips off its cube and carries the small cube on its far end with it
+    "knocked off by a falling neighbour": (stack(("cube_l", 0, 0), ("board", 0.07, 0), ("cube_s", 0.12, 0)), [1, 2]),
+    # a bar crossing a cube: neither block has a corner inside the contact rectangle
+    "bar crossing a cube": (stack(("cube_l", 0, 0), ("bar", 0.01, 0)), []),
+}
+SIM_CASES = [
+    "single block",
+    "straight column",
+    "overhang, centre of mass beyond the edge",
+    "overhang, centre of mass inside",
+    "overhang, 0.5 mm inside: the knife edge",
+    "bridge on two pillars",
+    "beam on one of two pillars",
+    "cantilever with counterweight",
+    "block floating in the air",
+    "knocked off by a falling neighbour",
+    "bar crossing a cube",
+]
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_lp_hand_made(name: str) -> None:
+    structure, falling = CASES[name]
+    result = lp_stability(structure, LIB)
+    assert result.falling == falling
+    assert result.stable == (not falling)
+    assert result.stability == pytest.approx(1 - len(falling) / len(structure))
+
+
+@pytest.mark.parametrize("name", SIM_CASES)
+def test_sim_hand_made(name: str) -> None:
+    structure, falling = CASES[name]
+    result = simulate(structure, LIB)
+    assert result.falling == falling
+    assert result.stable == (not falling)
+    still = [i for i, b in enumerate(structure.blocks) if b.id not in falling]
+    assert (result.displacement[still] < 0.002).all() and (result.rotation[still] < 0.02).all()
+    assert result.cpu_seconds < 2.0 * len(structure)
+
+
+def brick_wall() -> Structure:
+    """Four courses of five 6 cm bricks in running bond; odd courses sit 3 cm to the right."""
+    return stack(*[("block", -0.12 + 0.06 * k + 0.03 * (row % 2), 0) for row in range(4) for k in range(5)])
+
+
+def test_lp_wall_end_brick() -> None:
+    # Only the top course's right end brick is half off its support with nothing holding it down;
+    # the same brick lower down is pinned by the course above it.
+    assert lp_stability(brick_wall(), LIB).falling == [19]
+
+
+def test_lp_blocks_riding_on_a_falling_block_fall() -> None:
+    # A tower of three on a board that tips off its pillar: the tower rests only on the board.
+    structure = stack(("cube_l", 0, 0), ("board", 0.075, 0), *[("cube_s", 0.03, 0)] * 3)
+    assert lp_stability(structure, LIB).falling == [1, 2, 3, 4]
+
+
+def test_lp_block_losing_its_counterweight_falls() -> None:
+    # The counterweight cube is itself far off the back end of the board and falls; the board, held
+    # only by it, then tips.
+    structure = stack(("tall", 0, 0), ("board", 0.04, 0), ("cube_l", -0.07, 0))
+    assert lp_stability(structure, LIB).falling == [1, 2]
+
+
+def test_lp_masses_matter() -> None:
+    # Same geometry, the counterweight is a light cube_s instead of a cube_l.
+    structure = stack(("tall", 0, 0), ("board", 0.04, 0), ("cube_s", -0.03, 0))
+    assert lp_stability(structure, LIB).falling == [1, 2]
+
+
+def test_lp_empty_structure() -> None:
+    result = lp_stability(Structure([]))
+    assert result.stable and result.stability == 1.0 and result.falling == []
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_judges_agree_on_random_towers(seed: int) -> None:
+    """Towers of 3 blocks with offsets at least 3 mm from the LP's knife edge."""
+    rng = np.random.default_rng(seed)
+    while True:
+        structure = stack(*[(t, x, 0.0) for t, x in zip(rng.choice(["cube_l", "block", "cube_s"], 3), np.cumsum(rng.uniform(-0.025, 0.025, 3)))])
+        lp = lp_stability(structure, LIB)
+        nudged = [lp_stability(_shifted(structure, dx), LIB).falling for dx in (-0.003, 0.003)]
+        if all(f == lp.falling for f in nudged):
+            break
+    assert simulate(structure, LIB).falling == lp.falling
+
+
+def _shifted(structure: Structure, dx: float) -> Structure:
+    """The structure with its top block moved ``dx`` along x."""
+    blocks = [Block(b.id, b.type, b.size, b.position.copy()) for b in structure.blocks]
+    blocks[-1].position[0] += dx
+    return Structure(blocks)
+
+
+# ---------------------------------------------------------------- validation
+
+
+def test_interpenetration_names_both_blocks() -> None:
+    structure = Structure([Block(4, "cube_l", [0.05] * 3, [0, 0, 0.025]), Block(7, "cube_l", [0.05] * 3, [0.04, 0, 0.03])])
+    with pytest.raises(StructureError, match="interpenetrate.*4-7"):
+        validate_structure(structure)
+    for judge in (lp_stability, simulate):
+        with pytest.raises(StructureError):
+            judge(structure)
+
+
+def test_small_overlaps_are_tolerated() -> None:
+    # Side by side overlapping 0.5 mm, and stacked 0.5 mm into each other: rounding, not interpenetration.
+    structure = Structure(
+        [
+            Block(0, "cube_l", [0.05] * 3, [0, 0, 0.025]),
+            Block(1, "cube_l", [0.05] * 3, [0.0495, 0, 0.025]),
+            Block(2, "cube_l", [0.05] * 3, [0, 0, 0.0745]),
+        ]
+    )
+    validate_structure(structure)
+    assert lp_stability(structure).stable
+    contacts = support_contacts(*structure.lo_hi())
+    assert sorted(zip(contacts.upper.tolist(), contacts.lower.tolist())) == [(0, -1), (1, -1), (2, 0), (2, 1)]  # (2, 1): a 0.5 mm strip
+    np.testing.assert_allclose(rest_heights(*structure.lo_hi(), contacts), [0, 0, 0.05])
+
+
+def test_block_below_the_table() -> None:
+    structure = Structure([Block(3, "cube_l", [0.05] * 3, [0, 0, 0.02])])
+    with pytest.raises(StructureError, match=r"blocks 3: bottom below the table top \(by 5.0 mm\)"):
+        validate_structure(structure)
+
+
+def test_nan_position() -> None:
+    structure = Structure([Block(0, "cube_l", [0.05] * 3, [0, 0, 0.025]), Block(9, "cube_l", [0.05] * 3, [math.nan, 0, 0.1])])
+    with pytest.raises(StructureError, match="blocks 9: position or size is not a finite number"):
+        check_structure(structure)
+
+
+def test_floating_block_is_valid() -> None:
+    validate_structure(Structure([Block(0, "cube_l", [0.05] * 3, [0, 0, 0.5])]))
+
+
+def test_malformed_json(tmp_path) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text('{"blocks": [', encoding="utf-8")
+    with pytest.raises(StructureError, match="not valid JSON"):
+        check_structure(path)
+
+
+# ---------------------------------------------------------------- API
+
+
+def test_check_structure_from_file(tmp_path) -> None:
+    structure, _ = CASES["overhang, centre of mass beyond the edge"]
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(structure.to_dict()), encoding="utf-8")
+    result = check_structure(path, LIB)
+    assert set(result) == {"stable", "stability", "falling", "method", "seconds"}
+    assert result["stable"] is False and result["falling"] == [1] and result["stability"] == 0.5
+    assert result["method"] == "lp" and result["seconds"] > 0
+    json.dumps(result)
+    with pytest.raises(ValueError, match="unknown stability method"):
+        check_structure(structure, method="pybullet")
+
+
+def test_check_structure_sim_and_score() -> None:
+    structure, _ = CASES["single block"]
+    result = check_structure(structure, LIB, method="sim")
+    assert result["method"] == "sim" and result["stable"] is True and result["falling"] == []
+    assert stability_score(structure, LIB) == 1.0
+
+
+def test_masses_from_library_else_density() -> None:
+    structure = Structure([Block(0, "cube_l", [0.05] * 3, [0, 0, 0.025]), Block(1, "unknown", [0.1, 0.1, 0.1], [0, 0, 0.1])])
+    np.testing.assert_allclose(block_masses(structure, LIB), [0.09, 0.6])
+    np.testing.assert_allclose(block_masses(structure, None, density=1000), [0.125, 1.0])
+
+
+def test_build_scene_for_reuse() -> None:
+    structure, _ = CASES["bridge on two pillars"]
+    scene = build_scene(structure, LIB)
+    assert [b.name() for b in scene.bodies] == ["block0", "block1", "block2"]
+    assert scene.plant.num_bodies() == 4  # the world and three blocks
+    assert scene.bodies[2].default_mass() == pytest.approx(LIB["long"].mass)
