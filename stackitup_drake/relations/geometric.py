@@ -16,6 +16,7 @@ Order of arguments: ``R(A, B)`` reads "A is R of/to B" with A the left, front, o
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Callable
 
 import numpy as np
@@ -260,7 +261,14 @@ class GridLayout:
 
 def grid_layout(lo: np.ndarray, hi: np.ndarray) -> GridLayout | None:
     """The rows x columns layout of similar same-level blocks with regular spacing, or None."""
-    n = len(lo)
+    lo, hi = np.ascontiguousarray(lo, dtype=float), np.ascontiguousarray(hi, dtype=float)
+    return _grid_layout_cached(lo.tobytes(), hi.tobytes(), len(lo))
+
+
+@lru_cache(maxsize=256)  # the four grid relations of one group share one layout
+def _grid_layout_cached(lo_bytes: bytes, hi_bytes: bytes, n: int) -> GridLayout | None:
+    lo = np.frombuffer(lo_bytes).reshape(n, 3)
+    hi = np.frombuffer(hi_bytes).reshape(n, 3)
     if n < MIN_GRID or not _group_same_level(lo, hi):
         return None
     ext = hi - lo
@@ -334,27 +342,27 @@ def _regular_grid_sparse(lo: np.ndarray, hi: np.ndarray) -> bool:
     return layout is not None and bool(np.all(layout.gaps >= _grid_gap_eps(lo, hi)))
 
 
-def _random_split(lo: np.ndarray, hi: np.ndarray) -> bool:
-    """Common part of the random-split grids: same level, no overlaps, and not a regular grid."""
+def _random_split(lo: np.ndarray, hi: np.ndarray, min_fill: float) -> bool:
+    """Common part of the random-split grids: same level, filling at least ``min_fill`` of the bounding
+    rectangle, no overlaps, and not a regular grid (cheap tests first)."""
     return (
         len(lo) >= MIN_GRID
         and _group_same_level(lo, hi)
-        and _pairwise_overlap_free(lo, hi)
+        and footprint_fill(lo, hi) >= min_fill
         and not _regular_grid_compact(lo, hi)
         and not _regular_grid_sparse(lo, hi)
+        and _pairwise_overlap_free(lo, hi)
     )
 
 
 def _random_split_grid_compact(lo: np.ndarray, hi: np.ndarray) -> bool:
-    return _random_split(lo, hi) and footprint_fill(lo, hi) >= FILL_COMPACT and touching_connected(lo, hi)
+    return _random_split(lo, hi, FILL_COMPACT) and touching_connected(lo, hi)
 
 
 def _random_split_grid_sparse(lo: np.ndarray, hi: np.ndarray) -> bool:
-    return (
-        _random_split(lo, hi)
-        and footprint_fill(lo, hi) >= FILL_SPARSE
-        and not (footprint_fill(lo, hi) >= FILL_COMPACT and touching_connected(lo, hi))
-    )
+    if not _random_split(lo, hi, FILL_SPARSE):
+        return False
+    return not (footprint_fill(lo, hi) >= FILL_COMPACT and touching_connected(lo, hi))
 
 
 # --- the library ------------------------------------------------------------------------------------------
