@@ -9,7 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-DEV = Path(__file__).resolve().parents[1].parent / "shared" / "sketches" / "dev"
+_SHARED_DEV = Path(__file__).resolve().parents[2] / "shared" / "sketches" / "dev"
+DEV = _SHARED_DEV if _SHARED_DEV.is_dir() else Path(__file__).resolve().parent / "data" / "dev"
 
 
 def run(*args, cwd=None):

@@ -18,7 +18,8 @@ from stackitup_drake.sketch.block_types import assign_types, ciede2000, fit_type
 from stackitup_drake.sketch.model import Sketch
 from stackitup_drake.sketch.reader import read_sketch, read_sketch_detailed, write_detections_png
 
-DEV = Path(__file__).resolve().parents[2] / "shared" / "sketches" / "dev"
+_SHARED_DEV = Path(__file__).resolve().parents[2] / "shared" / "sketches" / "dev"
+DEV = _SHARED_DEV if _SHARED_DEV.is_dir() else Path(__file__).resolve().parent / "data" / "dev"
 MANIFEST = json.loads((DEV / "manifest.json").read_text()) if (DEV / "manifest.json").is_file() else []
 needs_dev = pytest.mark.skipif(not MANIFEST, reason="development sketches not found")
 
