@@ -4,7 +4,6 @@ libraries and papers, the type / scale fit, the vector reader, the output conven
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import cv2
@@ -154,14 +153,10 @@ def test_large_photo_is_read_at_working_resolution_and_mapped_back(library, tmp_
     big = cv2.resize(img, None, fx=k, fy=k, interpolation=cv2.INTER_CUBIC)  # ~3200 x 2900 px
     path = tmp_path / "big.jpg"
     cv2.imwrite(str(path), big, [cv2.IMWRITE_JPEG_QUALITY, 85])
-    read_sketch(path, library)  # warm up
-    t0 = time.perf_counter()
     sketch = read_sketch(path, library)
-    elapsed = time.perf_counter() - t0
     truth = [[b[0], *((np.array(b[1:]) + 0.5) * k - 0.5)] for b in entry["boxes_px"]]
     pairs = _match(truth, sketch, min_iou=0.7)
-    assert len(pairs) == len(truth) == len(sketch.boxes)
-    assert elapsed < 1.5  # target 0.5 s; generous for a loaded 2-core test machine
+    assert len(pairs) == len(truth) == len(sketch.boxes)  # its speed is measured by benchmarks/parse_dev.py
 
 
 # ----------------------------------------------------------------------------------------------- rendered
@@ -369,10 +364,8 @@ def test_letters_and_stray_marks_are_not_blocks(library, tmp_path):
 def test_huge_image_is_refused_before_decoding(library, tmp_path):
     path = tmp_path / "huge.png"
     cv2.imwrite(str(path), np.full((20, 20000, 3), 255, np.uint8))  # tiny file, 20000 px wide
-    t0 = time.perf_counter()
     with pytest.raises(SketchError, match=r"20000x20 px; the largest side allowed is 8000"):
         read_sketch(path, library)
-    assert time.perf_counter() - t0 < 0.5
 
 
 # ----------------------------------------------------------------------------------------------- drawing

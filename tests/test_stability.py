@@ -118,6 +118,16 @@ def test_lp_masses_matter() -> None:
     assert lp_stability(structure, LIB).falling == [1, 2]
 
 
+def test_lp_slender_tower_sways_over() -> None:
+    # A 39 cm tower of random blocks leaning a few mm at several joints: each joint alone is inside its
+    # knife edge, together they lean over (in the simulator blocks 3-8 fall: 4-8 sway, 3 is knocked off).
+    spec = [("bar", 0.0, 0.0), ("board", 0.0041, 0.0054), ("column", 0.0059, 0.0047), ("board", 0.012, 0.0056),
+            ("cube_s", 0.0078, -0.0024), ("board", 0.0057, -0.0027), ("board", 0.0173, 0.0013),
+            ("column", 0.0336, 0.0006), ("cube_l", 0.0345, -0.0018)]
+    structure = stack(*spec)
+    assert lp_stability(structure, LIB).falling == [4, 5, 6, 7, 8]
+
+
 def test_lp_empty_structure() -> None:
     result = lp_stability(Structure([]))
     assert result.stable and result.stability == 1.0 and result.falling == []
