@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from stackitup_drake.errors import LibraryError, StructureError
+from stackitup_drake.io import read_json
 
 _COLOR_RE = re.compile(r"^#[0-9a-fA-F]{6}$")
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
@@ -139,18 +140,7 @@ class BlockLibrary:
     @classmethod
     def load(cls, path: str | Path) -> BlockLibrary:
         """Read and validate a library JSON file."""
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise LibraryError(f"{path}: no such file") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise LibraryError(f"{path}: cannot read: {exc}") from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise LibraryError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(read_json(path, LibraryError), source=str(path))
 
     @classmethod
     def default(cls) -> BlockLibrary:
@@ -275,13 +265,4 @@ class Structure:
 
     @classmethod
     def load(cls, path: str | Path, library: BlockLibrary | None = None) -> Structure:
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise StructureError(f"{path}: no such file") from None
-        except json.JSONDecodeError as exc:
-            raise StructureError(f"{path}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise StructureError(f"{path}: cannot read: {exc}") from None
-        return cls.from_dict(data, source=str(path), library=library)
+        return cls.from_dict(read_json(path, StructureError), source=str(path), library=library)

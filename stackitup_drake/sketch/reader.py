@@ -14,8 +14,6 @@ Frames of the result:
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,6 +22,7 @@ import numpy as np
 
 from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.errors import SketchError
+from stackitup_drake.io import write_bytes_atomic
 from stackitup_drake.sketch.block_types import TypeFit, assign_types, colour_distances, size_errors
 from stackitup_drake.sketch.model import Sketch, SketchBox
 from stackitup_drake.sketch.raster import RasterResult, detect_boxes, estimate_rotation, load_image, normalise_light
@@ -291,12 +290,4 @@ def _write_png_atomic(path: str | Path, img: np.ndarray) -> None:
     ok, buf = cv2.imencode(".png", img)
     if not ok:  # pragma: no cover - cv2 always encodes a uint8 BGR image
         raise SketchError(f"{path}: cannot encode PNG")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(buf.tobytes())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_bytes_atomic(path, buf.tobytes())

@@ -15,8 +15,6 @@ All randomness comes from one ``numpy.random.default_rng(seed)``.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +24,7 @@ import cv2
 import numpy as np
 
 from stackitup_drake.blocks import BlockLibrary, BlockType
+from stackitup_drake.io import write_bytes_atomic
 
 STYLES = ("marker", "marker-fill", "ink", "pencil")
 PAPERS = ("plain", "lined", "photo")
@@ -204,15 +203,7 @@ def save_sketch(rendered: RenderedSketch, path: str | Path) -> None:
     ok, data = cv2.imencode(ext, rendered.image, params)
     if not ok:
         raise ValueError(f"{path}: cv2 could not encode the image")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data.tobytes())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_bytes_atomic(path, data.tobytes())
 
 
 # --- input and layout -------------------------------------------------------------------------------------------

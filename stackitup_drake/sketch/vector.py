@@ -23,6 +23,7 @@ import numpy as np
 
 from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.errors import SketchError
+from stackitup_drake.io import read_json
 
 UNIT_M = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 # A metric file's stated unit is a prior on the scale, not a hard constraint: rough boxes are often drawn
@@ -45,18 +46,7 @@ class VectorSketch:
 
 def load_vector(path: str | Path, library: BlockLibrary) -> VectorSketch:
     """Read and validate a vector sketch file; every problem is one line naming the file and the field."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise SketchError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SketchError(f"{path}: cannot read: {exc}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise SketchError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
-    return parse_vector(data, library, source=str(path))
+    return parse_vector(read_json(path, SketchError), library, source=str(Path(path)))
 
 
 def parse_vector(data: Any, library: BlockLibrary, source: str = "<vector sketch>") -> VectorSketch:
