@@ -29,9 +29,10 @@ from stackitup_drake.errors import SketchError
 SIGMA_LOG = 0.15
 # Colour distances (CIEDE2000, k_L = 2).
 # Beyond this CIEDE2000 distance from every library colour, an outline belongs to no type. Outlines read
-# from the dev scans and rendered photos lie within 8.3 of their type's colour; CIEDE2000 saturates for
-# large differences (yellow vs green is only 25), so the bound must stay well below 30.
-COLOUR_MATCH_MAX = 18.0
+# from the dev scans and rendered photos lie within 8.3 of their type's colour, thin filled boards in
+# rendered photos up to 19; CIEDE2000 saturates for large differences (yellow vs green is only 25), so the
+# bound stays below that.
+COLOUR_MATCH_MAX = 22.0
 NEUTRAL_CHROMA = 14.0  # an outline less colourful than this is dark ink / pencil, unless a library colour is close
 NEUTRAL_MATCH_MAX = 12.0  # ... within this
 
