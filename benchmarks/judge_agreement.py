@@ -15,9 +15,9 @@ import argparse
 import multiprocessing
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from tqdm import tqdm
@@ -26,7 +26,7 @@ from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.errors import StructureError
 from stackitup_drake.io import write_json_atomic
 from stackitup_drake.stability.geometry import validate_structure
-from stackitup_drake.stability.lp import lp_stability
+from stackitup_drake.stability.lp import KNIFE_EDGE_BASE, KNIFE_EDGE_PDELTA, lp_stability
 from stackitup_drake.stability.sim import simulate
 
 LIBRARY = BlockLibrary.default()
@@ -158,12 +158,29 @@ def random_structure(rng: np.random.Generator, min_blocks: int = 2, max_blocks: 
 # ---------------------------------------------------------------- knife edge (tunes lp.py's margin model)
 
 KNIFE_CASES = [  # (base type, top type, blocks stacked on top, axis of the offset)
-    ("cube_l", "cube_l", 1, 0), ("cube_l", "cube_l", 2, 0), ("cube_l", "cube_l", 4, 0), ("cube_l", "cube_s", 1, 0),
-    ("cube_l", "cube_s", 3, 0), ("cube_s", "cube_s", 1, 0), ("cube_s", "cube_s", 3, 0), ("block", "block", 1, 0),
-    ("block", "block", 3, 0), ("block", "block", 1, 1), ("block", "block", 3, 1), ("cube_l", "tall", 1, 0),
-    ("tall", "cube_l", 1, 0), ("tall", "board", 1, 0), ("cube_l", "bar", 1, 0), ("cube_l", "bar", 2, 0),
-    ("board", "cube_l", 1, 1), ("board", "cube_l", 2, 0), ("tall", "tall", 1, 0), ("column", "column", 1, 0),
-    ("column", "column", 3, 0), ("cube_l", "board", 1, 1), ("cube_l", "long", 1, 1),
+    ("cube_l", "cube_l", 1, 0),
+    ("cube_l", "cube_l", 2, 0),
+    ("cube_l", "cube_l", 4, 0),
+    ("cube_l", "cube_s", 1, 0),
+    ("cube_l", "cube_s", 3, 0),
+    ("cube_s", "cube_s", 1, 0),
+    ("cube_s", "cube_s", 3, 0),
+    ("block", "block", 1, 0),
+    ("block", "block", 3, 0),
+    ("block", "block", 1, 1),
+    ("block", "block", 3, 1),
+    ("cube_l", "tall", 1, 0),
+    ("tall", "cube_l", 1, 0),
+    ("tall", "board", 1, 0),
+    ("cube_l", "bar", 1, 0),
+    ("cube_l", "bar", 2, 0),
+    ("board", "cube_l", 1, 1),
+    ("board", "cube_l", 2, 0),
+    ("tall", "tall", 1, 0),
+    ("column", "column", 1, 0),
+    ("column", "column", 3, 0),
+    ("cube_l", "board", 1, 1),
+    ("cube_l", "long", 1, 1),
 ]
 
 
@@ -201,13 +218,16 @@ def run_knife_edge(workers: int) -> None:
     sim, lp = (np.array(v) * 1000 for v in zip(*rows))
     print(f"{'stack':30s} {'sim mm':>7s} {'LP mm':>7s}")
     for case, s, p in zip(KNIFE_CASES, sim, lp):
-        print(f"{'%d %s on %s, %s' % (case[2], case[1], case[0], 'xy'[case[3]]):30s} {s:7.2f} {p:7.2f}")
+        name = f"{case[2]} {case[1]} on {case[0]}, {'xy'[case[3]]}"
+        print(f"{name:30s} {s:7.2f} {p:7.2f}")
     err = lp - sim
-    print(f"LP - sim: mean {err.mean():+.2f} mm, RMS {np.sqrt((err ** 2).mean()):.2f} mm, max |.| {abs(err).max():.2f} mm")
-    print(f"one constant margin ({sim.mean():.2f} mm): RMS {sim.std():.2f} mm, max |.| {abs(sim - sim.mean()).max():.2f} mm")
+    print(
+        f"LP - sim: mean {err.mean():+.2f} mm, RMS {np.sqrt((err**2).mean()):.2f} mm, max |.| {abs(err).max():.2f} mm"
+    )
+    print(
+        f"one constant margin ({sim.mean():.2f} mm): RMS {sim.std():.2f} mm, max |.| {abs(sim - sim.mean()).max():.2f} mm"
+    )
     # Refit: the margin is linear in the P-delta term, which is the LP margin less its base.
-    from stackitup_drake.stability.lp import KNIFE_EDGE_BASE, KNIFE_EDGE_PDELTA
-
     term = (lp - KNIFE_EDGE_BASE * 1000) / KNIFE_EDGE_PDELTA
     (base, pdelta), *_ = np.linalg.lstsq(np.stack([np.ones_like(term), term], axis=1), sim, rcond=None)
     print(f"least-squares fit: KNIFE_EDGE_BASE = {base / 1000:.3g}, KNIFE_EDGE_PDELTA = {pdelta:.3g}")
@@ -286,13 +306,17 @@ def run_agreement(n: int, seed: int, workers: int, source: Source = random_struc
     print(Counter(r.family for r in results))
     print(agreement_table(results))
     cpu = np.array([r.sim_cpu for r in results])
-    print(f"sim CPU: {cpu.sum() / sum(sizes):.3f} s per block (total {cpu.sum():.0f} s; worst structure "
-          f"{max(c / s for c, s in zip(cpu, sizes)):.2f} s per block)")
+    print(
+        f"sim CPU: {cpu.sum() / sum(sizes):.3f} s per block (total {cpu.sum():.0f} s; worst structure "
+        f"{max(c / s for c, s in zip(cpu, sizes)):.2f} s per block)"
+    )
     print(lp_timings(seed))
     for r in results:
         if r.lp_falling != r.sim_falling:
-            print(f"disagree #{r.index} {r.family} ({len(r.structure)} blocks): LP falling {sorted(r.lp_falling)}, "
-                  f"sim falling {sorted(r.sim_falling)}")
+            print(
+                f"disagree #{r.index} {r.family} ({len(r.structure)} blocks): LP falling {sorted(r.lp_falling)}, "
+                f"sim falling {sorted(r.sim_falling)}"
+            )
             if dump:
                 write_json_atomic(Path(dump) / f"disagree_{seed}_{r.index}.json", r.structure.to_dict())
 

@@ -45,7 +45,9 @@ CASES = {
     "cantilever with counterweight": (stack(("tall", 0, 0), ("board", 0.04, 0), ("cube_l", -0.025, 0)), []),
     "cantilever without counterweight": (stack(("tall", 0, 0), ("board", 0.04, 0)), [1]),
     "block floating in the air": (
-        Structure([Block(0, "cube_l", LIB["cube_l"].size, [0, 0, 0.025]), Block(1, "cube_s", [0.03] * 3, [0.2, 0, 0.1])]),
+        Structure(
+            [Block(0, "cube_l", LIB["cube_l"].size, [0, 0, 0.025]), Block(1, "cube_s", [0.03] * 3, [0.2, 0, 0.1])]
+        ),
         [1],
     ),
     # the board tips off its cube and carries the small cube on its far end with it
@@ -121,9 +123,17 @@ def test_lp_masses_matter() -> None:
 def test_lp_slender_tower_sways_over() -> None:
     # A 39 cm tower of random blocks leaning a few mm at several joints: each joint alone is inside its
     # knife edge, together they lean over (in the simulator blocks 3-8 fall: 4-8 sway, 3 is knocked off).
-    spec = [("bar", 0.0, 0.0), ("board", 0.0041, 0.0054), ("column", 0.0059, 0.0047), ("board", 0.012, 0.0056),
-            ("cube_s", 0.0078, -0.0024), ("board", 0.0057, -0.0027), ("board", 0.0173, 0.0013),
-            ("column", 0.0336, 0.0006), ("cube_l", 0.0345, -0.0018)]
+    spec = [
+        ("bar", 0.0, 0.0),
+        ("board", 0.0041, 0.0054),
+        ("column", 0.0059, 0.0047),
+        ("board", 0.012, 0.0056),
+        ("cube_s", 0.0078, -0.0024),
+        ("board", 0.0057, -0.0027),
+        ("board", 0.0173, 0.0013),
+        ("column", 0.0336, 0.0006),
+        ("cube_l", 0.0345, -0.0018),
+    ]
     structure = stack(*spec)
     assert lp_stability(structure, LIB).falling == [4, 5, 6, 7, 8]
 
@@ -138,7 +148,12 @@ def test_judges_agree_on_random_towers(seed: int) -> None:
     """Towers of 3 blocks with offsets at least 3 mm from the LP's knife edge."""
     rng = np.random.default_rng(seed)
     while True:
-        structure = stack(*[(t, x, 0.0) for t, x in zip(rng.choice(["cube_l", "block", "cube_s"], 3), np.cumsum(rng.uniform(-0.025, 0.025, 3)))])
+        structure = stack(
+            *[
+                (t, x, 0.0)
+                for t, x in zip(rng.choice(["cube_l", "block", "cube_s"], 3), np.cumsum(rng.uniform(-0.025, 0.025, 3)))
+            ]
+        )
         lp = lp_stability(structure, LIB)
         nudged = [lp_stability(_shifted(structure, dx), LIB).falling for dx in (-0.003, 0.003)]
         if all(f == lp.falling for f in nudged):
@@ -157,7 +172,9 @@ def _shifted(structure: Structure, dx: float) -> Structure:
 
 
 def test_interpenetration_names_both_blocks() -> None:
-    structure = Structure([Block(4, "cube_l", [0.05] * 3, [0, 0, 0.025]), Block(7, "cube_l", [0.05] * 3, [0.04, 0, 0.03])])
+    structure = Structure(
+        [Block(4, "cube_l", [0.05] * 3, [0, 0, 0.025]), Block(7, "cube_l", [0.05] * 3, [0.04, 0, 0.03])]
+    )
     with pytest.raises(StructureError, match="interpenetrate.*4-7"):
         validate_structure(structure)
     for judge in (lp_stability, simulate):
@@ -177,7 +194,12 @@ def test_small_overlaps_are_tolerated() -> None:
     validate_structure(structure)
     assert lp_stability(structure).stable
     contacts = support_contacts(*structure.lo_hi())
-    assert sorted(zip(contacts.upper.tolist(), contacts.lower.tolist())) == [(0, -1), (1, -1), (2, 0), (2, 1)]  # (2, 1): a 0.5 mm strip
+    assert sorted(zip(contacts.upper.tolist(), contacts.lower.tolist())) == [
+        (0, -1),
+        (1, -1),
+        (2, 0),
+        (2, 1),
+    ]  # (2, 1): a 0.5 mm strip
     np.testing.assert_allclose(rest_heights(*structure.lo_hi(), contacts), [0, 0, 0.05])
 
 
@@ -188,7 +210,9 @@ def test_block_below_the_table() -> None:
 
 
 def test_nan_position() -> None:
-    structure = Structure([Block(0, "cube_l", [0.05] * 3, [0, 0, 0.025]), Block(9, "cube_l", [0.05] * 3, [math.nan, 0, 0.1])])
+    structure = Structure(
+        [Block(0, "cube_l", [0.05] * 3, [0, 0, 0.025]), Block(9, "cube_l", [0.05] * 3, [math.nan, 0, 0.1])]
+    )
     with pytest.raises(StructureError, match="blocks 9: position or size is not a finite number"):
         check_structure(structure)
 
@@ -228,7 +252,9 @@ def test_check_structure_sim_and_score() -> None:
 
 
 def test_masses_from_library_else_density() -> None:
-    structure = Structure([Block(0, "cube_l", [0.05] * 3, [0, 0, 0.025]), Block(1, "unknown", [0.1, 0.1, 0.1], [0, 0, 0.1])])
+    structure = Structure(
+        [Block(0, "cube_l", [0.05] * 3, [0, 0, 0.025]), Block(1, "unknown", [0.1, 0.1, 0.1], [0, 0, 0.1])]
+    )
     np.testing.assert_allclose(block_masses(structure, LIB), [0.09, 0.6])
     np.testing.assert_allclose(block_masses(structure, None, density=1000), [0.125, 1.0])
 

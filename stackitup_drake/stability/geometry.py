@@ -2,7 +2,8 @@
 
 Blocks are axis-aligned boxes; the table top is the plane z = 0. A *support contact* is the overlap
 rectangle between a block's bottom face and the top face of a block (or the table) just below it.
-Side contacts are not contacts here: both judges treat vertical faces as frictionless.
+Side contacts are not support contacts: the LP treats vertical faces as frictionless, and the simulator
+leaves side-by-side blocks a 0.1 mm clearance so that they do not touch at rest.
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ DEFAULT_DENSITY = 600.0
 CONTACT_TOL = 1e-3
 PENETRATION_TOL = 1e-3
 # The blocks' hydroelastic modulus in the simulator (sim.py); the LP models the compliance it brings.
-# Softer blocks lean: a slender tower sways over as a whole (at 3e7 Pa, 3 of 150 random structures
-# stood in the LP and fell in the simulator, two of them 40 cm towers on 3 cm deep bars); 1e8 Pa holds
-# them and is as stiff as the simulator stays accurate at a 1 ms step (1e9 Pa collapses columns).
+# Softer blocks lean: slender towers sway over as a whole (at 3e7 Pa, 3 of 150 random structures stood
+# in the LP and fell in the simulator, two of them 40 cm towers on 3 cm deep bars; 1e8 Pa holds all 3).
+# Stiffer needs a shorter step and more CPU than the 1 s per block budget (3e8 Pa at 1 ms: a 20-block
+# column drifts 6 mm at 1.9 s of CPU per block).
 HYDROELASTIC_MODULUS = 1e8
 TABLE = -1  # the `lower` index of a contact with the table
 _MAX_NAMED = 5  # how many offending blocks or pairs an error message lists
@@ -69,7 +71,9 @@ def validate_structure(structure: Structure, tol: float = PENETRATION_TOL) -> No
         raise StructureError(f"blocks interpenetrate (overlap > {tol * 1000:g} mm in x, y and z): {pairs}{more}")
 
 
-def interpenetrating_pairs(lo: np.ndarray, hi: np.ndarray, tol: float = PENETRATION_TOL) -> tuple[np.ndarray, np.ndarray]:
+def interpenetrating_pairs(
+    lo: np.ndarray, hi: np.ndarray, tol: float = PENETRATION_TOL
+) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs (i < j) of boxes whose overlap exceeds ``tol`` along all three axes."""
     overlap = np.minimum(hi[:, None], hi[None]) - np.maximum(lo[:, None], lo[None])
     hit = (overlap > tol).all(axis=2)
@@ -110,7 +114,9 @@ def support_contacts(lo: np.ndarray, hi: np.ndarray, tol: float = CONTACT_TOL) -
     )
 
 
-def carried_loads(contacts: Contacts, lo: np.ndarray, hi: np.ndarray, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def carried_loads(
+    contacts: Contacts, lo: np.ndarray, hi: np.ndarray, mass: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The mass each contact carries, (K,), and the centre of mass of the load each block carries, (N, 3).
 
     A block carries its own mass and its share of what rests on it, and passes that load down to its

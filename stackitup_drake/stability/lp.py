@@ -14,6 +14,10 @@ interpenetrates. The optimum is 0 when the structure stands; otherwise y is a co
 blocks with nonzero y are falling. Blocks that rested only on falling blocks may stay put in that first
 mechanism (separation costs nothing), so the falling blocks are taken away and the rest judged again
 until nothing more moves: a block that loses its support falls with it.
+
+Two corrections make the rigid model agree with the simulator's compliant blocks: support rectangles
+shrink by a knife-edge margin that grows with the load they carry, and towers that pass the LP are
+checked for swaying over as a whole (``sway``).
 """
 
 from __future__ import annotations
@@ -44,8 +48,8 @@ from stackitup_drake.stability.geometry import (
 #     margin = KNIFE_EDGE_BASE + KNIFE_EDGE_PDELTA * cbrt(W h D / (E L)).
 # Every support rectangle is shrunk by that margin on each side. Fitted to the simulator's knife edge,
 # bisected to 0.1 mm for 23 stacks of 1-4 blocks of 7 types on 6 base types (benchmarks/judge_agreement.py
-# --knife-edge): the simulator's knife edge is 0.7-2.8 mm, this model misses it by 0.1 mm RMS (at most
-# 0.2 mm) where one constant margin misses it by 0.55 mm RMS (at most 1.3 mm).
+# --knife-edge): the simulator's knife edge is 0.7-2.8 mm, this model misses it by 0.08 mm RMS (at most
+# 0.18 mm) where one constant margin misses it by 0.55 mm RMS (at most 1.3 mm).
 KNIFE_EDGE_BASE = 0.20e-3
 KNIFE_EDGE_PDELTA = 1.71
 # Moment arms are divided by this length so that tipping rates and vertical velocities share one scale.
@@ -231,9 +235,11 @@ def _solve(
     # captured), which would corrupt the CLI's JSON; the pybind core class is the same solver, quiet.
     h = highspy._core._Highs()
     h.setOptionValue("output_flag", False)
-    # Measured on 5-100 block stacks: primal simplex without presolve is 1.5-2x faster than the defaults.
+    # Measured on random 5-100 block structures: presolve costs more than it saves on these small LPs
+    # (1.3-2x), and dual simplex with Dantzig pricing is 10-25% faster than primal or the defaults.
     h.setOptionValue("presolve", "off")
-    h.setOptionValue("simplex_strategy", 4)
+    h.setOptionValue("simplex_strategy", 1)
+    h.setOptionValue("simplex_dual_edge_weight_strategy", 0)
     lp = highspy.HighsLp()
     lp.num_col_ = len(cost)
     lp.num_row_ = len(start) - 1

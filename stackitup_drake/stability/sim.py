@@ -73,6 +73,9 @@ class SimSettings:
     density: float = DEFAULT_DENSITY  # kg/m^3 for blocks whose type is not in the library
 
 
+DEFAULT_SETTINGS = SimSettings()
+
+
 @dataclass(frozen=True)
 class SimResult:
     """The simulation judge's verdict; per-block arrays follow ``structure.blocks``."""
@@ -113,7 +116,7 @@ def _material(settings: SimSettings) -> ProximityProperties:
     return props
 
 
-def add_table(plant: MultibodyPlant, settings: SimSettings = SimSettings()) -> None:
+def add_table(plant: MultibodyPlant, settings: SimSettings = DEFAULT_SETTINGS) -> None:
     """Weld a rigid-hydroelastic table to the world with its top face at z = 0."""
     props = _material(settings)
     AddRigidHydroelasticProperties(max(TABLE_SIZE), props)
@@ -126,7 +129,7 @@ def add_blocks(
     plant: MultibodyPlant,
     structure: Structure,
     masses: np.ndarray,
-    settings: SimSettings = SimSettings(),
+    settings: SimSettings = DEFAULT_SETTINGS,
     library: BlockLibrary | None = None,
     prefix: str = "block",
 ) -> list[RigidBody]:
@@ -160,7 +163,7 @@ def rest_positions(structure: Structure) -> np.ndarray:
 def build_scene(
     structure: Structure,
     library: BlockLibrary | None = None,
-    settings: SimSettings = SimSettings(),
+    settings: SimSettings = DEFAULT_SETTINGS,
     meshcat: Meshcat | None = None,
 ) -> BlockScene:
     """The blocks of ``structure`` on a table in a finalized plant, optionally drawn in ``meshcat``."""
@@ -177,7 +180,7 @@ def build_scene(
 def simulate(
     structure: Structure,
     library: BlockLibrary | None = None,
-    settings: SimSettings = SimSettings(),
+    settings: SimSettings = DEFAULT_SETTINGS,
     *,
     html: str | Path | None = None,
     validate: bool = True,
