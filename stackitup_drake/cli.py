@@ -28,7 +28,8 @@ def _cmd_parse(args: argparse.Namespace) -> int:
     for b in result.sketch.boxes:
         x0, z0, x1, z1 = b.box_m
         print(f"  {b.id:3d} {b.type:<16s} confidence {b.confidence:.2f}  x {x0:+.3f}..{x1:+.3f} m  z {z0:.3f}..{z1:.3f} m")
-    print(f"graph: {len(result.graph.relations)} relations ({n_patterns} stability patterns): "
+    print(f"graph: {len(result.graph.relations)} relations ({n_patterns} stability pattern"
+          f"{'' if n_patterns == 1 else 's'}): "
           + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
     if result.graph.unsupported or result.graph.unmatched_units:
         print(f"needs hidden support: unsupported blocks {result.graph.unsupported}, "
