@@ -32,21 +32,11 @@ sys.path.insert(0, str(REPO))
 
 from stackitup_drake.blocks import BlockLibrary  # noqa: E402 (after the sys.path entry)
 from stackitup_drake.errors import SketchError  # noqa: E402
+from stackitup_drake.sketch.model import iou_matrix  # noqa: E402
 from stackitup_drake.sketch.reader import read_sketch_detailed  # noqa: E402
 
 IOU_MATCH = 0.5
 TARGETS = {"recall": 0.98, "precision": 0.98, "type_labelled": 0.98, "type_ink": 0.90, "relations": 0.95, "time_s": 0.5}
-
-
-def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N, M) IoU of [x0, y0, x1, y1] boxes."""
-    a, b = np.asarray(a, float).reshape(-1, 4), np.asarray(b, float).reshape(-1, 4)
-    ix = np.clip(np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0, None)
-    iy = np.clip(np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0, None)
-    inter = ix * iy
-    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
-    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-    return inter / np.maximum(area_a[:, None] + area_b[None, :] - inter, 1e-9)
 
 
 def match(truth: np.ndarray, found: np.ndarray) -> list[tuple[int, int]]:

@@ -14,7 +14,7 @@ from scipy.optimize import linear_sum_assignment
 from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.errors import SketchError
 from stackitup_drake.sketch.block_types import assign_types, ciede2000, fit_types, hex_to_lab
-from stackitup_drake.sketch.model import Sketch
+from stackitup_drake.sketch.model import Sketch, iou_matrix
 from stackitup_drake.sketch.reader import read_sketch, read_sketch_detailed, write_detections_png
 
 _SHARED_DEV = Path(__file__).resolve().parents[2] / "shared" / "sketches" / "dev"
@@ -54,19 +54,9 @@ def workshop() -> BlockLibrary:
     return BlockLibrary.from_dict(OTHER, source="workshop")
 
 
-def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a, b = np.asarray(a, float).reshape(-1, 4), np.asarray(b, float).reshape(-1, 4)
-    ix = np.clip(np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0, None)
-    iy = np.clip(np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0, None)
-    inter = ix * iy
-    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
-    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-    return inter / (area_a[:, None] + area_b[None, :] - inter)
-
-
 def _match(truth: list[list], sketch: Sketch, min_iou: float = 0.5) -> list[tuple[int, int, float]]:
     """One-to-one (true index, found index, IoU) pairs at IoU >= min_iou."""
-    iou = _iou(np.array([t[1:] for t in truth], float), sketch.boxes_px())
+    iou = iou_matrix(np.array([t[1:] for t in truth], float), sketch.boxes_px())
     rows, cols = linear_sum_assignment(-iou)
     return [(r, c, iou[r, c]) for r, c in zip(rows, cols) if iou[r, c] >= min_iou]
 
