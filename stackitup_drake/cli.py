@@ -95,6 +95,28 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ground(args: argparse.Namespace) -> int:
+    from stackitup_drake.blocks import BlockLibrary
+    from stackitup_drake.diffusion.sampler import RelationModels
+    from stackitup_drake.errors import StackitupError
+    from stackitup_drake.grounding.ground import ground_graph
+    from stackitup_drake.io import staged_output, write_json_atomic
+    from stackitup_drake.relations import RelationGraph
+
+    library = BlockLibrary.resolve(args.library)
+    try:
+        graph = RelationGraph.load(args.graph)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise StackitupError(f"{args.graph}: not a relation graph file ({exc})") from None
+    result = ground_graph(graph, library, RelationModels(args.weights), candidates=args.candidates, seed=args.seed)
+    with staged_output(args.out) as stage:
+        write_json_atomic(stage / "structure.json", result.structure.to_dict())
+    stable = "stable" if result.stable else "NOT stable"
+    print(f"{len(result.structure)} blocks: {result.satisfaction:.1%} of {len(graph.relations)} relations hold, "
+          f"{stable} by the fast judge (best of {len(result.candidates)} candidates); wrote {args.out / 'structure.json'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stackitup",
@@ -155,6 +177,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="weights folder (default: the package's)")
     p.add_argument("--work-dir", type=Path, default=Path("out/training"), help="checkpoints and loss logs")
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser(
+        "ground",
+        help="ground a relation graph (graph.json from `parse`) to 3D poses with the diffusion models",
+        description="Sample K candidate pose sets with the composed relation models (annealed ULA), refine "
+        "each exactly, and write the best (stable first, then most relations kept) as DIR/structure.json.",
+    )
+    p.add_argument("graph", type=Path, help="relation graph JSON")
+    p.add_argument("--library", type=Path, help="block library (default: the shipped toy blocks)")
+    p.add_argument("--out", type=Path, default=Path("out/ground"), help="output folder (default: out/ground)")
+    p.add_argument("--candidates", type=int, default=16, help="candidate structures sampled at once (K)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
+    p.set_defaults(func=_cmd_ground)
     return parser
 
 

@@ -82,6 +82,6 @@ def test_check_command(tmp_path):
 
 
 def test_help_for_every_command():
-    for cmd in ("parse", "check", "generate"):
+    for cmd in ("parse", "check", "generate", "train", "ground"):
         proc = run(cmd, "--help")
         assert proc.returncode == 0 and "usage: stackitup" in proc.stdout

@@ -53,3 +53,27 @@ def test_tiny_training_run_learns_resumes_and_samples(tmp_path):
     poses = sample_poses(models, np.array([[0.04, 0.04, 0.04]] * 3), [Instance("left-of", (0, 1)), Instance("left-of", (1, 2))],
                          candidates=2, levels=5, langevin_steps=1)
     assert poses.shape == (2, 3, 3) and np.isfinite(poses).all()
+
+
+def test_grounding_a_sketch_graph_with_freshly_trained_models(tmp_path):
+    """The whole grounding path on real trained (tiny) models: sample, refine, pick; a missing model is a
+    clear error."""
+    import pytest
+
+    from stackitup_drake import api
+    from stackitup_drake.errors import StackitupError
+    from stackitup_drake.grounding.ground import ground_graph
+
+    lib = BlockLibrary.default()
+    parsed = api.parse()  # the shipped example: a two-pillar bridge with a cube on top
+    needed = sorted({r.type for r in parsed.graph.relations})
+    with pytest.raises(StackitupError, match="no trained diffusion model"):
+        ground_graph(parsed.graph, lib, RelationModels(tmp_path / "empty"))
+    build_datasets(lib, tmp_path / "data", min_per_relation=3, workers=1, batch_size=20, progress=False)
+    cfg = TrainConfig(steps=20, batch_size=32, checkpoint_every=20)
+    for rel in needed:
+        train_relation(rel, tmp_path / "data", tmp_path / "w", tmp_path / "work", cfg, progress=False)
+    result = ground_graph(parsed.graph, lib, RelationModels(tmp_path / "w"), candidates=2, levels=5)
+    lo, hi = result.structure.lo_hi()
+    assert len(result.structure) == 4 and np.all(lo[:, 2] >= -1e-9)
+    assert len(result.candidates) == 2 and 0.0 <= result.satisfaction <= 1.0

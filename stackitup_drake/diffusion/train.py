@@ -110,7 +110,7 @@ def train_relation(
     torch.manual_seed(cfg.seed)
     model = RelationDenoiser(spec).to(cfg.device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.steps, pct_start=0.05)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.steps, pct_start=max(0.05, 2.0 / cfg.steps))
     gen = torch.Generator().manual_seed(cfg.seed)
     step = 0
     ckpt = work_dir / f"{relation}.ckpt"

@@ -92,6 +92,11 @@ def ground_graph(
     if not graph.blocks:
         raise StackitupError("the graph has no blocks to ground")
     models = models or RelationModels()
+    missing = sorted({r.type for r in graph.relations} - set(models.available()))
+    if missing:
+        raise StackitupError(
+            f"no trained diffusion model for {', '.join(missing)} in {models.dir}; run `stackitup train`"
+        )
     sizes = _sizes(graph, library)
     init = _sketch_init(graph, sizes) if use_sketch else None
     samples = sample_poses(
