@@ -89,7 +89,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     for k, rel in enumerate(relations, 1):
         summary = train_relation(rel, datasets, weights, args.work_dir, cfg)
-        print(f"[{k}/{len(relations)}] {rel}: loss {summary['final_loss']:.4f} after {summary['steps']} steps "
+        loss = "n/a" if summary["final_loss"] is None else f"{summary['final_loss']:.4f}"
+        print(f"[{k}/{len(relations)}] {rel}: loss {loss} after {summary['steps']} steps "
               f"({summary['train_examples']} examples, {summary['seconds_this_run']:.0f} s)", flush=True)
     print(f"trained {len(relations)} models in {time.perf_counter() - start:.0f} s; weights in {weights}")
     return 0

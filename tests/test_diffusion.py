@@ -43,6 +43,7 @@ def test_tiny_training_run_learns_resumes_and_samples(tmp_path):
     assert all(np.isfinite(losses))
     again = train_relation("left-of", tmp_path / "data", tmp_path / "w", tmp_path / "work", cfg, progress=False)
     assert again["seconds_this_run"] < first["seconds_this_run"] + 1  # resumed at the end: nothing to do
+    assert again["final_loss"] == first["final_loss"]
     blob = torch.load(tmp_path / "w" / "left-of.pt", weights_only=True)
     assert all(v.dtype == torch.float16 for v in blob["state"].values())
     model = load_model(tmp_path / "w" / "left-of.pt")

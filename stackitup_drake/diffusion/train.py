@@ -113,6 +113,7 @@ def train_relation(
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.steps, pct_start=max(0.05, 2.0 / cfg.steps))
     gen = torch.Generator().manual_seed(cfg.seed)
     step = 0
+    running = None  # smoothed loss
     ckpt = work_dir / f"{relation}.ckpt"
     log_path = work_dir / f"{relation}.loss.csv"
     if ckpt.exists():
@@ -123,6 +124,7 @@ def train_relation(
             sched.load_state_dict(state["sched"])
             gen.set_state(state["gen"])
             step = state["step"]
+            running = state.get("loss")
     ab = alpha_bar().to(cfg.device)
     tensors = [x.to(cfg.device) for x in (data.poses, data.sizes, data.tiers, data.mask)]
     start = time.perf_counter()
@@ -132,7 +134,6 @@ def train_relation(
         log.truncate(0)
         writer.writerow(["step", "loss"])
     bar = tqdm(total=cfg.steps, initial=step, desc=relation, disable=not progress, leave=False)
-    running = None
     model.train()
     try:
         while step < cfg.steps:
@@ -163,7 +164,7 @@ def train_relation(
                 log.flush()
                 torch.save(
                     {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
-                     "gen": gen.get_state(), "step": step, "steps": cfg.steps},
+                     "gen": gen.get_state(), "step": step, "steps": cfg.steps, "loss": running},
                     ckpt,
                 )
     finally:
