@@ -37,7 +37,6 @@ SIDE_MARGIN = 0.002  # gaps at least this big read as "apart"; inside tolerance 
 class _Rows:
     """Sparse linear rows over the variables; ``soft`` rows get a penalised slack."""
 
-    n_vars: int
     rows: list[tuple[dict[int, float], float, str, bool]] = field(default_factory=list)
 
     def add(self, coefs: dict[int, float], rhs: float, sense: str, soft: bool = True) -> None:
@@ -71,7 +70,7 @@ class _Problem:
         self.p = sample
         self.s = sizes
         self.n = len(sample)
-        self.rows = _Rows(3 * self.n)
+        self.rows = _Rows()
         self.extra = 0  # extra variables (row spacings), after the 3N centroids
 
     def c(self, i: int, a: int) -> _Expr:
