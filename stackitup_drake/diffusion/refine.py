@@ -37,10 +37,12 @@ SIDE_MARGIN = 0.002  # gaps at least this big read as "apart"; inside tolerance 
 class _Rows:
     """Sparse linear rows over the variables; ``soft`` rows get a penalised slack."""
 
-    rows: list[tuple[dict[int, float], float, str, bool]] = field(default_factory=list)
+    rows: list[tuple[dict[int, float], float, str, float]] = field(default_factory=list)
 
-    def add(self, coefs: dict[int, float], rhs: float, sense: str, soft: bool = True) -> None:
-        self.rows.append((coefs, rhs, sense, soft))  # sense "<=" or "=="
+    def add(self, coefs: dict[int, float], rhs: float, sense: str, soft: bool | float = True) -> None:
+        """sense "<=" or "=="; soft: False (hard), True (SLACK_WEIGHT) or the slack's own weight."""
+        weight = SLACK_WEIGHT if soft is True else float(soft)
+        self.rows.append((coefs, rhs, sense, weight))
 
 
 class _Expr:
@@ -72,6 +74,7 @@ class _Problem:
         self.n = len(sample)
         self.rows = _Rows()
         self.extra = 0  # extra variables (row spacings), after the 3N centroids
+        self.com_weight = SLACK_WEIGHT
 
     def c(self, i: int, a: int) -> _Expr:
         return _Expr({3 * i + a: 1.0})
@@ -87,13 +90,13 @@ class _Problem:
         self.extra += 1
         return _Expr({k: 1.0})
 
-    def le(self, e: _Expr, soft: bool = True) -> None:  # e <= 0
+    def le(self, e: _Expr, soft: bool | float = True) -> None:  # e <= 0
         self.rows.add(e.coefs, -e.const, "<=", soft)
 
-    def ge(self, e: _Expr, soft: bool = True) -> None:  # e >= 0
+    def ge(self, e: _Expr, soft: bool | float = True) -> None:  # e >= 0
         self.le(e * -1.0, soft)
 
-    def eq(self, e: _Expr, soft: bool = True) -> None:  # e == 0
+    def eq(self, e: _Expr, soft: bool | float = True) -> None:  # e == 0
         self.rows.add(e.coefs, -e.const, "==", soft)
 
     # --- geometric building blocks -----------------------------------------------------------------
@@ -142,8 +145,8 @@ class _Problem:
             left = min(supports, key=lambda j: self.p[j, a] - self.s[j, a] / 2)
             right = max(supports, key=lambda j: self.p[j, a] + self.s[j, a] / 2)
             margin = min(COM_MARGIN, 0.3 * min(self.s[left, a], self.s[right, a]))
-            self.ge(self.c(i, a) - self.lo(left, a) - margin)
-            self.le(self.c(i, a) - self.hi(right, a) + margin)
+            self.ge(self.c(i, a) - self.lo(left, a) - margin, self.com_weight)
+            self.le(self.c(i, a) - self.hi(right, a) + margin, self.com_weight)
 
     def sides(self, i: int, j: int) -> tuple[int, int, int]:
         """(axis, first, second): the axis and order along which the sample separates i and j most."""
@@ -291,16 +294,24 @@ def _overlaps_xy(P: _Problem, i: int, j: int) -> bool:
 
 
 def refine(
-    sample_m: np.ndarray, sizes_m: np.ndarray, relations: list, ids: list[int] | None = None
+    sample_m: np.ndarray, sizes_m: np.ndarray, relations: list, ids: list[int] | None = None,
+    com_weight: float = SLACK_WEIGHT, floating: dict[int, float] | None = None,
 ) -> np.ndarray:
     """Nearest positions (N, 3) to ``sample_m`` that satisfy ``relations`` (RelationInstance objects
-    over block ids ``ids``, default 0..N-1) and physics as described in the module docstring."""
+    over block ids ``ids``, default 0..N-1) and physics as described in the module docstring.
+
+    ``com_weight``: the cost of a centre of mass outside its supports, per metre. The default weighs it
+    like a relation, so blocks move to stand; a small weight keeps the relations and the sample's layout
+    and leaves an overhang for hidden supports to fix. ``floating`` maps block ids the sketch shows
+    resting on nothing to their drawn centre heights: they stay there (not dropped) for hidden supports
+    to fill the gap under them."""
     sample = np.asarray(sample_m, dtype=float).copy()
     sizes = np.asarray(sizes_m, dtype=float)
     n = len(sample)
     index = {b: k for k, b in enumerate(ids if ids is not None else range(n))}
     sample[:, Z] = np.maximum(sample[:, Z], sizes[:, Z] / 2)
     P = _Problem(sample, sizes)
+    P.com_weight = com_weight
     supported: dict[int, list[int]] = {}
     for r in relations:
         args = [index[a] for a in r.args if a != TABLE]
@@ -319,8 +330,11 @@ def refine(
             _grid(P, args, compact=r.type.endswith("compact"))
         elif len(args) == 2:
             _pair_relation(P, r.type, args[0], args[1])
+    hover = {index[b]: z for b, z in (floating or {}).items() if b in index}
     for i in range(n):
-        if i in supported:
+        if i in hover:
+            P.eq(P.c(i, Z) - hover[i])
+        elif i in supported:
             P.com_over(i, sorted(set(supported[i])))
         else:
             P.eq(P.lo(i, Z), soft=True)  # nothing under it in the graph: on the table
@@ -340,13 +354,13 @@ def refine(
                 continue  # a support contact: already an equality
             P.ge(P.gap(first, second, axis), soft=axis == Z)
     solution = _solve(P, sample)
-    return _settle(solution, sizes)
+    return _settle(solution, sizes, keep=set(hover))
 
 
 def _solve(P: _Problem, sample: np.ndarray) -> np.ndarray:
     n_pos = 3 * P.n
     n_core = n_pos + P.extra
-    soft_rows = [k for k, r in enumerate(P.rows.rows) if r[3]]
+    soft_rows = [k for k, r in enumerate(P.rows.rows) if r[3] > 0]
     n_soft = len(soft_rows)
     eq_soft = [k for k in soft_rows if P.rows.rows[k][2] == "=="]
     # variables: positions, extras, |p - sample| (n_pos), slack per soft row, extra negative slack for equalities
@@ -354,7 +368,8 @@ def _solve(P: _Problem, sample: np.ndarray) -> np.ndarray:
     cost = np.zeros(n_var)
     weights = np.tile([1.0, 1.0, 0.1], P.n)  # moving in z is cheap: supports decide the height
     cost[n_core : n_core + n_pos] = weights
-    cost[n_core + n_pos :] = SLACK_WEIGHT
+    cost[n_core + n_pos : n_core + n_pos + n_soft] = [P.rows.rows[k][3] for k in soft_rows]
+    cost[n_core + n_pos + n_soft :] = [P.rows.rows[k][3] for k in eq_soft]
     ub_r, ub_c, ub_v, ub_b = [], [], [], []
     eq_r, eq_c, eq_v, eq_b = [], [], [], []
     slack_of = {k: n_core + n_pos + s for s, k in enumerate(soft_rows)}
@@ -364,14 +379,14 @@ def _solve(P: _Problem, sample: np.ndarray) -> np.ndarray:
             r = len(ub_b)
             for v, c in coefs.items():
                 ub_r.append(r), ub_c.append(v), ub_v.append(c)
-            if soft:
+            if k in slack_of:
                 ub_r.append(r), ub_c.append(slack_of[k]), ub_v.append(-1.0)
             ub_b.append(rhs)
         else:
             r = len(eq_b)
             for v, c in coefs.items():
                 eq_r.append(r), eq_c.append(v), eq_v.append(c)
-            if soft:
+            if k in slack_of:
                 eq_r += [r, r]
                 eq_c += [slack_of[k], neg_slack_of[k]]
                 eq_v += [-1.0, 1.0]
@@ -399,8 +414,9 @@ def _solve(P: _Problem, sample: np.ndarray) -> np.ndarray:
     return res.x[:n_pos].reshape(P.n, 3)
 
 
-def _settle(positions: np.ndarray, sizes: np.ndarray) -> np.ndarray:
-    """Drop every block straight down onto the highest block below it (or the table), lowest first."""
+def _settle(positions: np.ndarray, sizes: np.ndarray, keep: set[int] = frozenset()) -> np.ndarray:
+    """Drop every block (but those in ``keep``) straight down onto the highest block below it (or the
+    table), lowest first."""
     p = positions.copy()
     lo = p - sizes / 2
     order = np.argsort(lo[:, Z])
@@ -413,6 +429,7 @@ def _settle(positions: np.ndarray, sizes: np.ndarray) -> np.ndarray:
             top_j = p[j, Z] + sizes[j, Z] / 2
             if np.all(d > 1e-6) and top_j <= p[i, Z] + 1e-9:
                 floor = max(floor, top_j)
-        p[i, Z] = floor + sizes[i, Z] / 2
+        if i not in keep:
+            p[i, Z] = floor + sizes[i, Z] / 2
         placed.append(int(i))
     return p

@@ -11,13 +11,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
-from stackitup_drake.diffusion.refine import refine
+from stackitup_drake.diffusion.refine import SLACK_WEIGHT, refine
 from stackitup_drake.diffusion.sampler import Instance, RelationModels, sample_poses
 from stackitup_drake.errors import StackitupError
 from stackitup_drake.relations import TABLE, RelationGraph, RelationInstance, pattern_holds, relation_holds
 from stackitup_drake.stability.lp import lp_stability
 
 SKETCH_INIT_LEVEL = 400  # sketch-guided chains start from the sketch's front view noised to this level
+FAITHFUL_COM_WEIGHT = 0.5  # per metre of centre of mass outside its supports: less than moving a block 1 m (1)
+FAITHFUL_TOLERANCE = 0.01  # m: candidates whose blocks lie this much closer to the sketch count as closer
 
 
 @dataclass
@@ -42,6 +44,24 @@ def relation_satisfaction(structure: Structure, relations: list[RelationInstance
             rows = [index[a] for a in r.args if a != TABLE]
             held += relation_holds(r.type, lo[rows], hi[rows])
     return held / len(relations)
+
+
+def sketch_displacement(graph: RelationGraph, structure: Structure) -> float:
+    """Mean distance (m, in the front view) of the visible blocks' centres from their sketch boxes',
+    after the best horizontal shift (the sketch does not say where on the table the structure stands)."""
+    by_id = {b.id: b for b in structure.blocks}
+    d = []
+    for g in graph.blocks:
+        if g.box_m is None or g.id not in by_id:
+            continue
+        x0, z0, x1, z1 = g.box_m
+        p = by_id[g.id].position
+        d.append([p[0] - (x0 + x1) / 2, p[2] - (z0 + z1) / 2])
+    if not d:
+        return 0.0
+    d = np.array(d)
+    d[:, 0] -= np.median(d[:, 0])
+    return float(np.mean(np.hypot(d[:, 0], d[:, 1])))
 
 
 def _instances(graph: RelationGraph) -> list[Instance]:
@@ -86,9 +106,20 @@ def ground_graph(
     levels: int = 40,
     langevin_steps: int = 3,
     use_sketch: bool = True,
+    faithful: bool = False,
+    init_m: np.ndarray | None = None,
+    init_level: int = SKETCH_INIT_LEVEL,
 ) -> GroundingResult:
-    """Sample ``candidates`` pose sets for the graph, refine each, and keep the best (stable first, then
-    the most relations satisfied)."""
+    """Sample ``candidates`` pose sets for the graph, refine each, and keep the best: stable first, then
+    the most relations satisfied.
+
+    ``faithful`` keeps the sketch instead: the refinement only weakly pulls centres of mass over their
+    supports, and the best candidate satisfies the most relations, then keeps the visible blocks closest
+    to their sketch boxes (within FAITHFUL_TOLERANCE), then stands. An overhang the sketch asks for then
+    stays, for hidden supports to fix.
+
+    Chains start from ``init_m`` (N, 3 centroids) noised to ``init_level`` when given, else from the
+    sketch's front view when every block has a sketch box and ``use_sketch``, else from pure noise."""
     if not graph.blocks:
         raise StackitupError("the graph has no blocks to ground")
     models = models or RelationModels()
@@ -98,23 +129,37 @@ def ground_graph(
             f"no trained diffusion model for {', '.join(missing)} in {models.dir}; run `stackitup train`"
         )
     sizes = _sizes(graph, library)
-    init = _sketch_init(graph, sizes) if use_sketch else None
+    init = init_m if init_m is not None else (_sketch_init(graph, sizes) if use_sketch else None)
     samples = sample_poses(
         models, sizes, _instances(graph), candidates=candidates, levels=levels, langevin_steps=langevin_steps,
-        seed=seed, init_m=init, init_level=SKETCH_INIT_LEVEL if init is not None else None,
+        seed=seed, init_m=init, init_level=init_level if init is not None else None,
     )
     ids = [b.id for b in graph.blocks]
+    floating = {}
+    if faithful:  # blocks the sketch shows resting on nothing stay where drawn
+        for k, b in enumerate(graph.blocks):
+            if b.id in graph.unsupported and b.box_m is not None:
+                floating[b.id] = b.box_m[1] + sizes[k, 2] / 2
+        # A front view says nothing about depth: the drawn blocks stand in one plane unless the graph's
+        # relations say otherwise.
+        visible = [k for k, b in enumerate(graph.blocks) if b.box_m is not None and not b.hidden]
+        samples[:, visible, 1] = 0.0
     best, report = None, []
     for sample in samples:
-        positions = refine(sample, sizes, graph.relations, ids)
+        positions = refine(sample, sizes, graph.relations, ids, floating=floating,
+                           com_weight=FAITHFUL_COM_WEIGHT if faithful else SLACK_WEIGHT)
         structure = Structure([
             Block(b.id, b.type, sizes[k], positions[k], hidden=b.hidden) for k, b in enumerate(graph.blocks)
         ])
         sat = relation_satisfaction(structure, graph.relations)
         stable = lp_stability(structure, library, validate=False).stable
         report.append({"satisfaction": sat, "stable": stable})
-        key = (stable, sat)
+        if faithful:
+            shift = sketch_displacement(graph, structure)
+            key = (round(sat, 6), -np.ceil(shift / FAITHFUL_TOLERANCE), stable, -shift)
+        else:
+            key = (stable, sat)
         if best is None or key > best[0]:
-            best = (key, structure)
-    (stable, sat), structure = best
+            best = (key, structure, sat, stable)
+    _, structure, sat, stable = best
     return GroundingResult(structure, sat, stable, report)

@@ -318,12 +318,17 @@ def graph_from_front_boxes(blocks: list[GraphBlock], boxes_xz: np.ndarray) -> Re
 
 
 def graph_from_sketch(sketch, library) -> RelationGraph:
-    """The abstract relation graph G0 of a read sketch (:class:`stackitup_drake.sketch.Sketch`)."""
+    """The abstract relation graph G0 of a read sketch (:class:`stackitup_drake.sketch.Sketch`), read off
+    its boxes regularised with the library's true sizes (each block's ``box_m``)."""
+    from stackitup_drake.sketch.regularise import regularised_sketch_boxes
+
+    boxes = regularised_sketch_boxes(sketch, library)
     blocks = [
-        GraphBlock(b.id, b.type, list(library[b.type].size) if b.type in library else None, list(b.box_m))
-        for b in sketch.boxes
+        GraphBlock(b.id, b.type, list(library[b.type].size) if b.type in library else None,
+                   [float(v) for v in boxes[k]])
+        for k, b in enumerate(sketch.boxes)
     ]
-    return graph_from_front_boxes(blocks, sketch.boxes_m())
+    return graph_from_front_boxes(blocks, boxes)
 
 
 def graph_from_structure(structure) -> RelationGraph:
