@@ -118,6 +118,48 @@ def _cmd_ground(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_build(args: argparse.Namespace) -> int:
+    from stackitup_drake.blocks import BlockLibrary
+    from stackitup_drake.build.pipeline import build_from_sketch
+    from stackitup_drake.diffusion.sampler import RelationModels
+
+    library = BlockLibrary.resolve(args.library)
+    result = build_from_sketch(
+        args.sketch, library, seed=args.seed, hidden_supports=not args.no_hidden_supports,
+        candidates=args.candidates, max_iterations=args.max_iterations, models=RelationModels(args.weights),
+        progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+    )
+    written = result.write(args.out, replay=not args.no_replay)
+    state = "stable" if result.sim.stable else "NOT stable"
+    print(f"{len(result.structure)} blocks ({result.hidden_count} hidden): {state}, stability "
+          f"{result.sim.stability:.0%} (Drake simulation); {result.run.stop_reason}; {result.seconds:.1f} s")
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from stackitup_drake.blocks import BlockLibrary
+    from stackitup_drake.build.evaluate import evaluate, table
+    from stackitup_drake.errors import StackitupError
+    from stackitup_drake.io import write_json_atomic
+
+    if not (args.sketch_dir / "manifest.json").exists():
+        raise StackitupError(f"{args.sketch_dir}: no manifest.json (see `stackitup evaluate --help`)")
+    library_path = args.library or (args.sketch_dir.parent / "library.json"
+                                    if (args.sketch_dir.parent / "library.json").exists() else None)
+    library = BlockLibrary.resolve(library_path)
+    results = evaluate(args.sketch_dir, library, seed=args.seed, out=args.out)
+    report = table(results)
+    print(report)
+    if args.out is not None:
+        write_json_atomic(args.out / "evaluation.json", {"table": report.splitlines(),
+                                                         "cases": [dataclasses.asdict(r) for r in results]})
+        print(f"wrote {args.out / 'evaluation.json'} and every build under {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stackitup",
@@ -192,6 +234,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
     p.set_defaults(func=_cmd_ground)
+
+    p = sub.add_parser(
+        "build",
+        help="sketch -> stable 3D structure with hidden supports (structure.json, pictures, 3D replay)",
+        description="Read the sketch, extract its relation graph, ground it with the diffusion models, add "
+        "hidden supports where it would fall (iterating until it stands), check it in a Drake simulation and "
+        "write DIR/structure.json with the front view beside the sketch, a 3D view (PNG and Meshcat HTML), "
+        "the final graph and the iteration log.",
+    )
+    p.add_argument("sketch", nargs="?", type=Path, help="raster or vector sketch (default: the shipped example)")
+    p.add_argument("--library", type=Path, help="block library JSON (default: the shipped toy blocks)")
+    p.add_argument("--out", type=Path, default=Path("out/build"), help="output folder (default: out/build)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (the same seed gives the same structure)")
+    p.add_argument("--candidates", type=int, default=16, help="candidate structures sampled at once (K)")
+    p.add_argument("--max-iterations", type=int, default=4, help="forward-backward iterations at most")
+    p.add_argument("--no-hidden-supports", action="store_true",
+                   help="the ablation: re-ground only, never add hidden blocks")
+    p.add_argument("--no-replay", action="store_true", help="skip the Meshcat HTML replay (faster)")
+    p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
+    p.set_defaults(func=_cmd_build)
+
+    p = sub.add_parser(
+        "evaluate",
+        help="the paper's table over a folder of sketches with a manifest: resemblance and stability",
+        description="Build every sketch listed in SKETCH_DIR/manifest.json with StackItUp and with the ablation "
+        "without hidden supports; print resemblance (to the manifest's intended boxes) and stability (Drake "
+        "simulation), mean +- std, split by whether hidden supports are needed (the manifest's note).",
+    )
+    p.add_argument("sketch_dir", type=Path, help="folder with manifest.json and the sketches")
+    p.add_argument("--library", type=Path,
+                   help="block library (default: SKETCH_DIR/../library.json if present, else the shipped one)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, help="also write every build and evaluation.json here")
+    p.set_defaults(func=_cmd_evaluate)
     return parser
 
 

@@ -41,11 +41,14 @@ class Repair:
     structure: Structure
     falling: list[int]
     shown: float  # front-view area of the hidden blocks not covered by blocks in front of them (m^2)
+    contact: float  # area where the hidden blocks touch the target (m^2): more is a sturdier support
 
     @property
     def key(self) -> tuple:
-        # standing first; then hidden entirely behind visible blocks; then the fewest blocks, least shown
-        return (len(self.falling), self.shown > 1e-5, len(self.blocks), round(self.shown, 6), self.kind != "pillar")
+        # standing first; then hidden entirely behind visible blocks; then the fewest blocks; then the
+        # broadest contact with the block it holds; then the least shown
+        return (len(self.falling), self.shown > 1e-5, len(self.blocks), -round(self.contact, 6),
+                round(self.shown, 6), self.kind != "pillar")
 
 
 def failure_roots(structure: Structure, falling: list[int]) -> list[int]:
@@ -68,6 +71,16 @@ def _supports(lo: np.ndarray, hi: np.ndarray, k: int) -> list[int]:
     overlap = np.all(np.minimum(hi[:, :2], hi[k, :2]) - np.maximum(lo[:, :2], lo[k, :2]) > TOUCH_TOL, axis=1)
     touch[k] = False
     return np.flatnonzero(touch & overlap).tolist()
+
+
+def _contact(target: Block, blocks: list[Block]) -> float:
+    """Area of the faces where ``blocks`` touch ``target`` from above or below."""
+    total = 0.0
+    for b in blocks:
+        if abs(b.hi[Z] - target.lo[Z]) < 1e-4 or abs(b.lo[Z] - target.hi[Z]) < 1e-4:
+            d = np.minimum(b.hi[:2], target.hi[:2]) - np.maximum(b.lo[:2], target.lo[:2])
+            total += float(np.prod(np.clip(d, 0, None)))
+    return total
 
 
 def _floor(lo: np.ndarray, hi: np.ndarray, foot_lo: np.ndarray, foot_hi: np.ndarray, below: float) -> float:
@@ -160,7 +173,8 @@ class SupportSearch:
             if target in verdict.falling:
                 continue
             hidden = {b.id for b in trial.blocks if b.hidden}
-            out.append(Repair(target, kind, blocks, trial, verdict.falling, shown_area(trial, hidden)))
+            out.append(Repair(target, kind, blocks, trial, verdict.falling, shown_area(trial, hidden),
+                              _contact(base.blocks[k], blocks)))
         return sorted(out, key=lambda r: r.key)
 
     def _fill_shifts(self, lo, hi, k) -> list[float]:

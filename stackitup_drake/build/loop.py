@@ -1,6 +1,8 @@
 """Iterative forward-backward grounding (paper, section 4.2): ground G_t, judge it, add hidden supports
 where it falls, ground G_{t+1}, until the structure stands or the iterations run out.
 
+Judging: the fast judge first; a structure it finds standing is simulated in Drake (the final word), and
+the blocks the simulation sees fall are the ones to repair.
 Forward: compose the relation models over G_t and refine (:func:`ground_graph`) *faithfully*: the centre
 of mass of an overhanging block is only weakly pulled over its supports, so the visible blocks keep the
 sketch's relations and layout instead of sliding into a stable but different arrangement.
@@ -28,6 +30,7 @@ from stackitup_drake.grounding.ground import ground_graph, relation_satisfaction
 from stackitup_drake.relations import TABLE, RelationGraph
 from stackitup_drake.relations.graph import GraphBlock, graph_from_structure
 from stackitup_drake.stability.lp import lp_stability
+from stackitup_drake.stability.sim import SimResult, simulate
 
 FAITHFUL_INIT_LEVEL = 150  # the first grounding starts from the sketch's layout noised to this level
 REGROUND_LEVEL = 50  # the next grounding starts from the repaired layout noised to this diffusion level
@@ -43,12 +46,13 @@ class Iteration:
     stable: bool  # by the fast judge
     falling: list[int]
     satisfaction: float  # of the sketch's relations
+    judge: str = "fast"  # which judge gave the verdict: "fast" (it falls) or "simulation"
     added: list[dict] = field(default_factory=list)  # hidden blocks added for G_{t+1}
     seconds: float = 0.0
 
     def to_dict(self) -> dict:
         return {
-            "iteration": self.index, "blocks": len(self.structure), "stable": self.stable,
+            "iteration": self.index, "blocks": len(self.structure), "stable": self.stable, "judge": self.judge,
             "falling": self.falling, "sketch_relations_satisfied": round(self.satisfaction, 4),
             "added": self.added, "seconds": round(self.seconds, 3),
         }
@@ -61,6 +65,7 @@ class GroundingRun:
     stable: bool  # by the fast judge
     iterations: list[Iteration]
     stop_reason: str
+    sim: SimResult | None = None  # the simulation verdict on ``structure`` when the loop ran it
 
 
 def ground_iteratively(
@@ -89,18 +94,15 @@ def ground_iteratively(
             faithful=faithful,
             init_m=init, **({"init_level": level} if level is not None else {}),
         )
-        structure = grounded.structure
-        verdict = lp_stability(structure, library, validate=False)
-        step = Iteration(t, structure, verdict.stable, verdict.falling,
-                         relation_satisfaction(structure, sketch_relations))
+        step, sim = _judge(t, grounded.structure, library, sketch_relations)
         iterations.append(step)
-        if verdict.stable:
+        if step.stable:
             step.seconds = time.perf_counter() - started
             _report(progress, step)
-            return GroundingRun(structure, graph, True, iterations, f"stable after {t + 1} iteration(s)")
+            return GroundingRun(step.structure, graph, True, iterations, f"stable after {t + 1} iteration(s)", sim)
         if hidden_supports:
             search = SupportSearch(library, next_id)
-            repaired, repairs = search.repair_all(structure, verdict.falling)
+            repaired, repairs = search.repair_all(step.structure, step.falling)
             next_id = search.next_id
             if repairs:
                 step.added = [
@@ -119,18 +121,26 @@ def ground_iteratively(
     started = time.perf_counter()
     grounded = ground_graph(graph, library, models, candidates=candidates, seed=seed + max_iterations,
                             **({"init_m": init, "init_level": level} if init is not None else {}))
-    verdict = lp_stability(grounded.structure, library, validate=False)
-    step = Iteration(len(iterations), grounded.structure, verdict.stable, verdict.falling,
-                     relation_satisfaction(grounded.structure, sketch_relations))
+    step, sim = _judge(len(iterations), grounded.structure, library, sketch_relations)
     step.seconds = time.perf_counter() - started
     iterations.append(step)
     _report(progress, step)
-    last = iterations[-2]
-    if not verdict.stable and last.stable is False and len(last.falling) < len(verdict.falling):
-        step = last
-    reason = ("stable after moving blocks to stand" if verdict.stable
+    best = min(iterations, key=lambda it: len(it.falling))  # fewest falling; the earliest among equals
+    reason = ("stable after moving blocks to stand" if step.stable
               else f"not stable after {len(iterations)} iterations")
-    return GroundingRun(step.structure, graph, step.stable, iterations, reason)
+    return GroundingRun(best.structure, graph, best.stable, iterations, reason, sim if best is step else None)
+
+
+def _judge(t: int, structure: Structure, library: BlockLibrary, sketch_relations) -> tuple[Iteration, SimResult | None]:
+    """The fast judge first; what it finds standing is checked in the Drake simulation (the final word)."""
+    verdict = lp_stability(structure, library, validate=False)
+    falling, sim = verdict.falling, None
+    if verdict.stable:
+        sim = simulate(structure, library, validate=False)
+        falling = sim.falling
+    step = Iteration(t, structure, not falling, falling, relation_satisfaction(structure, sketch_relations),
+                     judge="simulation" if sim is not None else "fast")
+    return step, sim
 
 
 def _report(progress, step: Iteration) -> None:

@@ -236,9 +236,14 @@ def _type_colour(name: str, library: BlockLibrary | None) -> tuple[int, int, int
 
 def write_detections_png(sketch: Sketch, image_path: str | Path | None, out_path: str | Path,
                          library: BlockLibrary | None = None) -> None:
-    """Draw the sketch's boxes (outline, id, type, confidence) over the image, or on white for a vector
-    sketch, and write a PNG atomically. The picture is scaled to 800-1600 px on its long side to stay readable.
-    A turned page is shown straightened, in the frame the boxes are in (the turn is noted in a corner).
+    """Write :func:`detections_image` as a PNG atomically."""
+    _write_png_atomic(out_path, detections_image(sketch, image_path, library))
+
+
+def detections_image(sketch: Sketch, image_path: str | Path | None, library: BlockLibrary | None = None) -> np.ndarray:
+    """The sketch's boxes (outline, id, type, confidence) drawn over the image, or on white for a vector
+    sketch (BGR). The picture is scaled to 800-1600 px on its long side to stay readable. A turned page is
+    shown straightened, in the frame the boxes are in (the turn is noted in a corner).
     """
     boxes = sketch.boxes_px()
     note = ""
@@ -282,7 +287,7 @@ def write_detections_png(sketch: Sketch, image_path: str | Path | None, out_path
     if note:
         cv2.putText(img, note, (8, img.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, font_scale, (90, 90, 90), 1,
                     cv2.LINE_AA)
-    _write_png_atomic(out_path, img)
+    return img
 
 
 def _write_png_atomic(path: str | Path, img: np.ndarray) -> None:

@@ -1,0 +1,169 @@
+"""`stackitup build`: sketch -> relation graph -> iterative grounding with hidden supports -> verdict.
+
+    result = build_from_sketch("my_sketch.png", library, seed=0)
+    result.write("out/my_sketch")   # structure.json, pictures, the graph, the iteration log
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.build.loop import MAX_ITERATIONS, GroundingRun, Iteration, ground_iteratively
+from stackitup_drake.build.order import assembly_order
+from stackitup_drake.build.views import beside_sketch, iso_view, write_png
+from stackitup_drake.diffusion.sampler import RelationModels
+from stackitup_drake.io import staged_output, write_bytes_atomic, write_json_atomic
+from stackitup_drake.relations import RelationGraph, graph_from_sketch
+from stackitup_drake.sketch import Sketch
+from stackitup_drake.stability.sim import SimResult, rest_positions, simulate
+
+DEFAULT_CANDIDATES = 16
+
+
+@dataclass
+class BuildResult:
+    source: Path
+    sketch: Sketch
+    library: BlockLibrary
+    graph0: RelationGraph
+    run: GroundingRun
+    structure: Structure  # the final structure, blocks resting exactly on their supports
+    sim: SimResult  # the simulation judge's verdict (the final word)
+    order: list[int]
+    self_supporting_order: bool
+    seed: int
+    hidden_supports: bool
+    seconds: float
+
+    @property
+    def hidden_count(self) -> int:
+        return sum(b.hidden for b in self.structure.blocks)
+
+    def to_json(self) -> dict:
+        """The structure.json document (see the README)."""
+        return {
+            "sketch": str(self.source),
+            "library": self.library.to_dict(),
+            "stable": bool(self.sim.stable),
+            "stability": round(float(self.sim.stability), 4),
+            "blocks": [b.to_dict() for b in self.structure.blocks],
+            "order": self.order,
+            "graph": self.run.graph.to_dict(),
+        }
+
+    def log(self) -> dict:
+        return {
+            "sketch": str(self.source),
+            "seed": self.seed,
+            "hidden_supports": self.hidden_supports,
+            "stop_reason": self.run.stop_reason,
+            "fast_judge_stable": self.run.stable,
+            "simulation": {"stable": self.sim.stable, "stability": self.sim.stability, "falling": self.sim.falling},
+            "order_self_supporting": self.self_supporting_order,
+            "seconds": round(self.seconds, 2),
+            "iterations": [it.to_dict() for it in self.run.iterations],
+        }
+
+    def write(self, out_dir: str | Path, replay: bool = True) -> list[Path]:
+        """Write everything atomically into ``out_dir``: structure.json, front_view.png (the sketch beside
+        the result's front view), view3d.png and view3d.html (a Meshcat replay of the standing test),
+        graph.svg (hidden blocks dashed), iterations.json, sketch.json and detections.png."""
+        from stackitup_drake.sketch.reader import detections_image
+
+        out_dir = Path(out_dir)
+        colors = {t.name: t.color for t in self.library}
+        image = None if self.sketch.image is None else Path(self.sketch.image)
+        with staged_output(out_dir) as stage:
+            write_json_atomic(stage / "sketch.json", self.sketch.to_dict())
+            sketch_img = detections_image(self.sketch, image, self.library)
+            write_png(stage / "detections.png", sketch_img)
+            write_png(stage / "front_view.png", beside_sketch(sketch_img, self.structure, self.library))
+            write_png(stage / "view3d.png", iso_view(self.structure, self.library))
+            if replay:
+                simulate(self.structure, self.library, html=stage / "view3d.html", validate=False)
+            if shutil.which("dot"):
+                self.run.graph.write_svg(stage / "graph.svg", colors)
+            else:
+                write_bytes_atomic(stage / "graph.dot", self.run.graph.to_pydot(colors).to_string().encode())
+            write_json_atomic(stage / "iterations.json", self.log())
+            write_json_atomic(stage / "structure.json", self.to_json())  # last: its presence means done
+            names = sorted(p.name for p in stage.iterdir())
+        return [out_dir / n for n in names]
+
+
+def _settled(structure: Structure) -> Structure:
+    """Blocks resting exactly on their highest supports (the simulator's starting poses)."""
+    positions = rest_positions(structure) if len(structure) else []
+    return Structure([
+        Block(b.id, b.type, b.size, p, b.hidden, b.sketch_box) for b, p in zip(structure.blocks, positions)
+    ])
+
+
+def build_from_graph(
+    source: Path,
+    sketch: Sketch,
+    graph: RelationGraph,
+    library: BlockLibrary,
+    *,
+    seed: int = 0,
+    hidden_supports: bool = True,
+    candidates: int = DEFAULT_CANDIDATES,
+    max_iterations: int = MAX_ITERATIONS,
+    models: RelationModels | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> BuildResult:
+    started = time.perf_counter()
+    say = progress or (lambda _msg: None)
+
+    def on_iteration(step: Iteration) -> None:
+        verdict = "stands" if step.stable else f"blocks {step.falling} fall ({step.judge} judge)"
+        added = "; ".join(
+            f"hidden {a['kind']} ({', '.join(b['type'] for b in a['blocks'])}) for block {a['for_block']}"
+            for a in step.added
+        )
+        say(f"iteration {step.index}: {len(step.structure)} blocks, {verdict}"
+            + (f"; adding {added}" if added else "") + f" ({step.seconds:.1f} s)")
+
+    run = ground_iteratively(graph, library, models, seed=seed, candidates=candidates,
+                             max_iterations=max_iterations, hidden_supports=hidden_supports,
+                             progress=on_iteration)
+    boxes = {b.id: b.box_px for b in sketch.boxes}
+    structure = _settled(Structure([
+        Block(b.id, b.type, b.size, b.position, b.hidden, None if b.hidden else boxes.get(b.id))
+        for b in run.structure.blocks
+    ]))
+    sim = run.sim
+    if sim is None:
+        say("simulating the result in Drake ...")
+        sim = simulate(structure, library, validate=False)
+    order, self_supporting = assembly_order(structure, library)
+    say(f"{'stable' if sim.stable else 'NOT stable'} in simulation: {sim.stability:.0%} of "
+        f"{len(structure)} blocks stay ({sum(b.hidden for b in structure.blocks)} hidden)")
+    return BuildResult(source, sketch, library, graph, run, structure, sim, order, self_supporting, seed,
+                       hidden_supports, time.perf_counter() - started)
+
+
+def build_from_sketch(
+    sketch_path: str | Path | None = None,
+    library: BlockLibrary | None = None,
+    **kwargs,
+) -> BuildResult:
+    """Read a raster or vector sketch (default: the shipped example) and build it."""
+    from stackitup_drake.api import example_sketch_path
+    from stackitup_drake.sketch.reader import read_sketch
+
+    library = library or BlockLibrary.default()
+    path = example_sketch_path() if sketch_path is None else Path(sketch_path)
+    progress = kwargs.get("progress") or (lambda _msg: None)
+    sketch = read_sketch(path, library)
+    graph = graph_from_sketch(sketch, library)
+    progress(f"{path}: {len(sketch.boxes)} blocks, {len(graph.relations)} relations")
+    return build_from_graph(path, sketch, graph, library, **kwargs)
+
+
+__all__ = ["BuildResult", "build_from_graph", "build_from_sketch"]

@@ -1,0 +1,209 @@
+"""The build stage: sketch regularisation, hidden-support search, assembly order, and `stackitup build`
+end to end (real sketches, the shipped trained models, the Drake simulation judge)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.build.hidden import SupportSearch, failure_roots, shown_area
+from stackitup_drake.build.order import assembly_order
+from stackitup_drake.sketch.regularise import regularise_front_boxes
+from stackitup_drake.stability.lp import lp_stability
+
+DATA = Path(__file__).resolve().parent / "data"
+_SHARED = Path(__file__).resolve().parents[2] / "shared" / "sketches"
+SKETCHES = _SHARED if (_SHARED / "dev" / "manifest.json").is_file() else DATA
+DEV = SKETCHES / "dev"
+STRUCTURE_KEYS = {"sketch", "library", "stable", "stability", "blocks", "order", "graph"}
+BLOCK_KEYS = {"id", "type", "size", "position", "hidden", "sketch_box"}
+
+
+@pytest.fixture(scope="module")
+def dev_library() -> BlockLibrary:
+    return BlockLibrary.load(SKETCHES / "library.json")
+
+
+def _block(bid, lib, name, lo, hidden=False):
+    size = np.array(lib[name].size)
+    return Block(bid, name, size, np.asarray(lo, float) + size / 2, hidden)
+
+
+# --- regularisation ----------------------------------------------------------------------------------
+
+
+def test_regularise_snaps_contacts_and_keeps_real_gaps():
+    # two columns drawn 8 % too short / too tall, a board drawn 7 mm above the shorter one, and a cube
+    # drawn 2.5 cm above the board (a gap the size of a block: a hidden support)
+    drawn = np.array([
+        [-0.075, 0.0, -0.045, 0.092],
+        [0.045, 0.0, 0.075, 0.108],
+        [-0.09, 0.099, 0.09, 0.121],
+        [-0.015, 0.146, 0.015, 0.176],
+    ])
+    sizes = np.array([[0.03, 0.1], [0.03, 0.1], [0.18, 0.02], [0.03, 0.03]])
+    out = regularise_front_boxes(drawn, sizes, min_height=0.02)
+    np.testing.assert_allclose(out[:, 3] - out[:, 1], sizes[:, 1])  # true heights
+    np.testing.assert_allclose(out[:, 2] - out[:, 0], sizes[:, 0])  # true widths
+    assert out[0, 1] == out[1, 1] == 0.0
+    assert out[2, 1] == pytest.approx(0.1)  # on both columns exactly
+    assert out[3, 1] - out[2, 3] == pytest.approx(0.146 - 0.121)  # the drawn gap stays
+    assert (out[2, 0] + out[2, 2]) / 2 == pytest.approx(0.0)  # centred board stays centred
+
+
+def test_regularise_aligns_a_drawn_stack_and_closes_side_gaps():
+    drawn = np.array([
+        [-0.031, 0.0, 0.029, 0.031],  # block on the table
+        [0.0305, 0.0, 0.0905, 0.029],  # its neighbour, drawn 1.5 mm apart
+        [-0.018, 0.033, 0.022, 0.18],  # a tall on the first, drawn a little off centre
+    ])
+    sizes = np.array([[0.06, 0.03], [0.06, 0.03], [0.04, 0.15]])
+    out = regularise_front_boxes(drawn, sizes, min_height=0.02)
+    assert out[1, 0] == pytest.approx(out[0, 2])  # touching
+    assert (out[2, 0] + out[2, 2]) / 2 == pytest.approx((out[0, 0] + out[0, 2]) / 2)  # centred on it
+    assert out[2, 1] == pytest.approx(0.03)
+
+
+# --- hidden supports ---------------------------------------------------------------------------------
+
+
+def test_loose_lintel_gets_a_hidden_pillar_of_the_right_height(dev_library):
+    lib = dev_library
+    column = _block(0, lib, "column", [-0.085, -0.015, 0.0])
+    board = _block(1, lib, "board", [-0.07, -0.025, 0.1])  # overhangs far to the right
+    structure = Structure([column, board])
+    verdict = lp_stability(structure, lib)
+    assert verdict.falling == [1]
+    assert failure_roots(structure, verdict.falling) == [1]
+    search = SupportSearch(lib, next_id=2)
+    repaired, repairs = search.repair_all(structure, verdict.falling)
+    assert repairs and lp_stability(repaired, lib).stable
+    hidden = [b for b in repaired.blocks if b.hidden]
+    assert [b.id for b in hidden] == list(range(2, 2 + len(hidden)))
+    lo, hi = repaired.lo_hi()
+    top = max(hidden, key=lambda b: b.hi[2])
+    assert top.hi[2] == pytest.approx(board.lo[2])  # meets the board exactly
+    assert min(b.lo[2] for b in hidden) == pytest.approx(0.0)  # stands on the table
+    assert not np.any(lo[:, 2] < -1e-9)
+
+
+def test_floating_block_is_filled_under(dev_library):
+    lib = dev_library
+    left = _block(0, lib, "tall", [-0.08, -0.02, 0.0])
+    right = _block(1, lib, "tall", [0.04, -0.02, 0.0])
+    cube = _block(2, lib, "cube_s", [-0.015, -0.015, 0.176])  # drawn 2.6 cm above the talls' tops
+    structure = Structure([left, right, cube])
+    verdict = lp_stability(structure, lib)
+    assert 2 in verdict.falling
+    repaired, repairs = SupportSearch(lib, 3).repair_all(structure, verdict.falling)
+    assert repairs and repairs[0].kind == "fill"
+    assert lp_stability(repaired, lib).stable
+    moved = {b.id: b for b in repaired.blocks}[2]
+    assert abs(moved.lo[2] - 0.176) <= 0.01  # within half the thinnest block of where it was drawn
+
+
+def test_hidden_block_behind_visible_ones_is_not_shown(dev_library):
+    lib = dev_library
+    front = _block(0, lib, "cube_l", [0.0, -0.025, 0.0])
+    behind = _block(1, lib, "cube_s", [0.01, 0.05, 0.0], hidden=True)
+    assert shown_area(Structure([front, behind]), {1}) == pytest.approx(0.0, abs=1e-6)
+    beside = _block(1, lib, "cube_s", [0.1, 0.05, 0.0], hidden=True)
+    assert shown_area(Structure([front, beside]), {1}) == pytest.approx(0.03 * 0.03, rel=0.1)
+
+
+def test_no_repair_when_the_library_cannot_fill_the_gap():
+    lib = BlockLibrary.from_dict({"name": "cubes", "units": "m", "types": {
+        "cube": {"size": [0.05, 0.05, 0.05], "color": "#ff0000", "mass": 0.1}}})
+    a = _block(0, lib, "cube", [0.0, 0.0, 0.0])
+    floating = _block(1, lib, "cube", [0.2, 0.0, 0.02])  # 2 cm up: no column of 5 cm cubes fits
+    structure = Structure([a, floating])
+    repaired, repairs = SupportSearch(lib, 2).repair_all(structure, lp_stability(structure, lib).falling)
+    assert repairs == [] and repaired is structure
+
+
+# --- assembly order ----------------------------------------------------------------------------------
+
+
+def test_assembly_order_places_supports_first_and_counterweights_before_they_are_needed(dev_library):
+    lib = dev_library
+    bar = _block(0, lib, "bar", [-0.06, -0.015, 0.0])
+    board = _block(1, lib, "board", [-0.025, -0.025, 0.03])  # overhangs right: needs the weight on the left
+    weight = _block(2, lib, "cube_l", [-0.025, -0.025, 0.05])
+    structure = Structure([weight, board, bar])
+    assert lp_stability(structure, lib).stable
+    order, self_supporting = assembly_order(structure, lib)
+    assert order[0] == 0 and set(order) == {0, 1, 2}
+    assert order.index(1) < order.index(2)  # a block goes down only after what it rests on
+    # the board alone on the bar falls, so no order keeps every partial structure standing
+    assert not lp_stability(Structure([bar, board]), lib).stable
+    assert self_supporting is False
+
+
+# --- stackitup build end to end ----------------------------------------------------------------------
+
+
+def _run(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "stackitup_drake.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def _manifest_entry(case: str) -> dict:
+    manifest = json.loads((DEV / "manifest.json").read_text())
+    return next(m for m in manifest if m["case"] == case)
+
+
+def test_build_adds_hidden_support_for_a_sketch_that_cannot_stand(tmp_path, dev_library):
+    entry = _manifest_entry("loose_lintel")
+    out = tmp_path / "lintel"
+    proc = _run("build", str(DEV / entry["file"]), "--library", str(SKETCHES / "library.json"), "--out", str(out),
+                "--seed", "0")
+    assert proc.returncode == 0, proc.stderr
+    assert "iteration 0" in proc.stderr  # progress on the terminal
+    doc = json.loads((out / "structure.json").read_text())
+    assert set(doc) == STRUCTURE_KEYS
+    assert doc["stable"] is True and doc["stability"] == 1.0
+    assert doc["library"] == dev_library.to_dict()
+    blocks = doc["blocks"]
+    assert all(set(b) == BLOCK_KEYS for b in blocks)
+    visible = [b for b in blocks if not b["hidden"]]
+    hidden = [b for b in blocks if b["hidden"]]
+    assert sorted(b["type"] for b in visible) == sorted(b[0] for b in entry["boxes_m"])
+    assert hidden and all(b["sketch_box"] is None for b in hidden)
+    assert all(len(b["sketch_box"]) == 4 for b in visible)
+    assert sorted(doc["order"]) == sorted(b["id"] for b in blocks)
+    assert any(b["hidden"] for b in doc["graph"]["blocks"])
+    for name in ("front_view.png", "view3d.png", "view3d.html", "graph.svg", "iterations.json"):
+        assert (out / name).stat().st_size > 0, name
+    log = json.loads((out / "iterations.json").read_text())
+    assert log["iterations"][0]["stable"] is False and log["iterations"][0]["added"]
+    # the ablation keeps to the sketch's blocks
+    ablation = tmp_path / "ablation"
+    proc = _run("build", str(DEV / entry["file"]), "--library", str(SKETCHES / "library.json"), "--out",
+                str(ablation), "--no-hidden-supports", "--no-replay")
+    assert proc.returncode == 0, proc.stderr
+    assert not any(b["hidden"] for b in json.loads((ablation / "structure.json").read_text())["blocks"])
+
+
+def test_build_default_example_is_reproducible(tmp_path):
+    runs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        proc = _run("build", "--out", str(out), "--seed", "3", "--no-replay")
+        assert proc.returncode == 0, proc.stderr
+        runs.append(json.loads((out / "structure.json").read_text()))
+    assert runs[0]["blocks"] == runs[1]["blocks"]
+    assert runs[0]["stable"] is True
+
+
+def test_build_bad_input_is_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "nothing"
+    proc = _run("build", str(tmp_path / "missing.png"), "--out", str(out))
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "error" in proc.stderr
+    assert not (out / "structure.json").exists()
