@@ -1,0 +1,116 @@
+"""The assembly order: a sequence in which every intermediate structure stands (the LP judge) and every
+block can be set down from above with its grasp, the fingers and the hand clear of the blocks already
+there.
+
+A block can be added once all blocks it rests on are in place, nothing already placed lies above its
+footprint, and one of its grasps leaves both fingers and the hand body ``FINGER_MARGIN`` clear of every
+placed block.
+A depth-first search tries lower blocks first and, on one level, those farther from the robot (the arm
+then never reaches over what it has just built); failed sets of placed blocks are remembered.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.robot.grasps import FINGER_MARGIN, Grasp, boxes_overlap, finger_boxes, hand_box
+from stackitup_drake.stability.geometry import CONTACT_TOL, TABLE, support_contacts
+from stackitup_drake.stability.lp import lp_stability
+
+_MAX_EXPANSIONS = 20000
+_XY_TOL = 1e-4  # footprints overlapping by less than this only touch
+
+
+class BuildabilityError(Exception):
+    """A structure the robot cannot build: ``reason`` is one of out_of_reach, ungraspable, no_stable_order,
+    unstable, no_trajectory; ``blocks`` the ids concerned."""
+
+    def __init__(self, reason: str, blocks: list[int], detail: str):
+        self.reason = reason
+        self.blocks = sorted(int(b) for b in blocks)
+        self.detail = detail
+        super().__init__(f"cannot build the structure ({reason.replace('_', ' ')}): {detail}")
+
+
+@dataclass(frozen=True)
+class Step:
+    index: int  # position in structure.blocks
+    grasp: Grasp
+
+
+def assembly_order(
+    structure: Structure, library: BlockLibrary | None, grasps: list[list[Grasp]], base_xy: np.ndarray
+) -> list[Step]:
+    """Steps (block index, grasp) building ``structure``; ``grasps[i]`` are block i's reachable grasps,
+    best first. Raises BuildabilityError(no_stable_order) with the blocks that could not be added."""
+    n = len(structure)
+    lo, hi = structure.lo_hi()
+    contacts = support_contacts(lo, hi)
+    supports = [set(contacts.lower[(contacts.upper == i) & (contacts.lower != TABLE)].tolist()) for i in range(n)]
+    distance = np.linalg.norm((lo[:, :2] + hi[:, :2]) / 2 - base_xy, axis=1)
+    preference = sorted(range(n), key=lambda i: (round(lo[i, 2], 3), -distance[i]))
+    failed: set[frozenset[int]] = set()
+    expansions = 0
+    best: tuple[int, dict[int, str]] = (-1, {})
+
+    def why_not(i: int, placed: list[int]) -> tuple[Grasp | None, str]:
+        if not supports[i] <= set(placed):
+            return None, f"rests on {', '.join(str(structure.blocks[j].id) for j in sorted(supports[i] - set(placed)))}"
+        if placed:
+            p = np.array(placed)
+            xy = (np.minimum(hi[p, :2], hi[i, :2]) - np.maximum(lo[p, :2], lo[i, :2]) > _XY_TOL).all(axis=1)
+            above = xy & (hi[p, 2] > lo[i, 2] + CONTACT_TOL)
+            if above.any():
+                return None, f"lies under block {structure.blocks[p[above][0]].id}"
+        grasp = None
+        for g in grasps[i]:
+            f_lo, f_hi = finger_boxes(g, (lo[i] + hi[i]) / 2, top=10.0)
+            h_lo, h_hi = hand_box(g, (lo[i] + hi[i]) / 2, top=10.0)
+            f_lo, f_hi = np.vstack([f_lo, h_lo]), np.vstack([f_hi, h_hi])
+            if not placed or not boxes_overlap(f_lo, f_hi, lo[p], hi[p], [FINGER_MARGIN, FINGER_MARGIN, 0.0]).any():
+                grasp = g
+                break
+        if grasp is None:
+            return None, "no room for the fingers or the hand, grasping across x or y"
+        candidate = Structure([structure.blocks[j] for j in [*placed, i]])
+        if not lp_stability(candidate, library, validate=False).stable:
+            return None, "the structure would fall (fast judge)"
+        return grasp, ""
+
+    def search(placed: list[int], steps: list[Step]) -> list[Step] | None:
+        nonlocal expansions, best
+        if len(placed) == n:
+            return steps
+        key = frozenset(placed)
+        if key in failed or expansions > _MAX_EXPANSIONS:
+            return None
+        reasons = {}
+        for i in preference:
+            if i in key:
+                continue
+            expansions += 1
+            grasp, reason = why_not(i, placed)
+            if grasp is None:
+                reasons[i] = reason
+                continue
+            found = search([*placed, i], [*steps, Step(i, grasp)])
+            if found is not None:
+                return found
+        if len(placed) > best[0]:
+            best = (len(placed), reasons)
+        failed.add(key)
+        return None
+
+    steps = search([], [])
+    if steps is None:
+        n_placed, reasons = best
+        detail = "; ".join(f"block {structure.blocks[i].id}: {r}" for i, r in sorted(reasons.items())[:5])
+        raise BuildabilityError(
+            "no_stable_order",
+            [structure.blocks[i].id for i in reasons],
+            f"after {n_placed} of {n} blocks no block can be added ({detail})",
+        )
+    return steps

@@ -1,0 +1,294 @@
+"""The build plan: supply layout, reachable grasps, assembly order, IK key poses and joint trajectories.
+
+Per block, TCP key poses (grasps.Grasp gives the TCP in the block frame):
+pre_grasp (above the block in the supply) -> grasp -> close -> lift -> pre_place (above its goal) ->
+place (PLACE_DROP above its resting pose) -> release (open) -> retreat (back up to the pre-place height).
+Key poses are solved by IK with minimum-distance constraints in the planning scene of that moment
+(planning_scene.py), the straight moves through IK via-points; every motion between them is a
+KinematicTrajectoryOptimization segment (trajectories.py).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.robot import fr3_model as fr3
+from stackitup_drake.robot.grasps import PLACE_DROP, Grasp, candidate_grasps
+from stackitup_drake.robot.ik import full_q, solve_ik
+from stackitup_drake.robot.order import BuildabilityError, Step, assembly_order
+from stackitup_drake.robot.planning_scene import FixedBox, HeldBox, PlanningScene, build_planning_scene
+from stackitup_drake.robot.scenario import Scenario
+from stackitup_drake.robot.supply import supply_positions
+from stackitup_drake.robot.trajectories import Segment, TrajectoryError, plan_segment
+from stackitup_drake.stability.geometry import TABLE, support_contacts, validate_structure
+from stackitup_drake.stability.lp import lp_stability
+from stackitup_drake.stability.sim import rest_positions
+
+APPROACH = 0.08  # m the TCP comes straight down onto a supply block
+CLEARANCE = 0.03  # m a carried block keeps above nearby blocks before it is lowered
+MIN_DESCENT = 0.05  # m of straight descent onto the goal, at least
+VIA_STEP = 0.02  # m between IK via-points of a straight move
+TRAVEL_HEIGHT = 0.3  # m, at least, for the TCP of detours over the top (raised above the structure's top)
+NEARBY = 0.12  # m: placed blocks this close (xy) to a goal set the pre-place height
+SUPPLY_NEARBY = 0.25  # m: supply blocks this close (centre to centre) set the approach and lift heights
+
+
+@dataclass
+class BlockPlan:
+    id: int
+    index: int  # position in structure.blocks
+    grasp: Grasp
+    supply: np.ndarray  # block centre at the start
+    goal: np.ndarray  # block centre in the structure (resting pose)
+    poses: dict[str, RigidTransform] = field(default_factory=dict)  # TCP key poses
+    q: dict[str, np.ndarray] = field(default_factory=dict)  # their IK solutions (9: arm, fingers)
+    segments: list[Segment] = field(default_factory=list)
+    planning_seconds: float = 0.0
+
+
+@dataclass
+class Plan:
+    structure: Structure
+    blocks: list[BlockPlan]  # in assembly order
+    supply: np.ndarray  # (N, 3) start centres following structure.blocks
+    goals: np.ndarray  # (N, 3) goal centres following structure.blocks
+    home: Segment  # from the last retreat back to the ready posture
+    planning_seconds: float
+
+    @property
+    def order(self) -> list[int]:
+        return [b.id for b in self.blocks]
+
+
+def _natural_yaw(base_xy: np.ndarray, p: np.ndarray) -> float:
+    """The hand's yaw at the ready posture with joint 1 turned towards ``p`` (see grasps.candidate_grasps)."""
+    return float(np.arctan2(p[1] - base_xy[1], p[0] - base_xy[0]))
+
+
+def _seed_towards(base_xy: np.ndarray, p: np.ndarray, grasp: Grasp) -> np.ndarray:
+    """The ready posture turned towards ``p`` with the wrist at the grasp's yaw: a good IK start."""
+    q = np.array(fr3.Q_READY)
+    phi = _natural_yaw(base_xy, p)
+    q[0] = np.clip(np.angle(np.exp(1j * (phi + np.pi / 2))), fr3.FR3_POSITION_LOWER[0], fr3.FR3_POSITION_UPPER[0])
+    q[6] = fr3.Q_READY[6] - np.angle(np.exp(1j * (grasp.yaw - phi)))
+    return q
+
+
+def _raised(X: RigidTransform, dz: float) -> RigidTransform:
+    return RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, dz])
+
+
+class Planner:
+    def __init__(self, scenario: Scenario, library: BlockLibrary | None = None, seed: int = 0):
+        self.scenario = scenario
+        self.library = library
+        self.rng = np.random.default_rng(seed)
+        self.base_xy = scenario.base_translation()[:2]
+        self.travel_height = TRAVEL_HEIGHT
+
+    # --- checks that need no motion planning -------------------------------------------------------
+
+    def reachable_grasps(self, structure: Structure, supply: np.ndarray, goals: np.ndarray) -> list[list[Grasp]]:
+        """Per block, its grasps whose TCP poses at the supply and at the goal have IK solutions (without
+        collision constraints). Raises BuildabilityError for ungraspable or unreachable blocks."""
+        empty = build_planning_scene(self.scenario, [])
+        ungraspable, unreachable, result = [], [], []
+        for block, start, goal in zip(structure.blocks, supply, goals):
+            grasps = candidate_grasps(block.size, _natural_yaw(self.base_xy, goal))
+            if not grasps:
+                ungraspable.append(block.id)
+            ok = []
+            for g in grasps:
+                if all(
+                    solve_ik(empty, X, g.finger_open, _seed_towards(self.base_xy, p, g), collision=False,
+                             rng=self.rng) is not None
+                    for p, X in ((goal, g.X_WT(goal)), (start, g.X_WT(start)), (goal, _raised(g.X_WT(goal), 0.05)))
+                ):
+                    ok.append(g)
+            if grasps and not ok:
+                unreachable.append(block.id)
+            result.append(ok)
+        if ungraspable:
+            raise BuildabilityError(
+                "ungraspable", ungraspable,
+                f"blocks {_ids(ungraspable)} are wider than the hand opens (75 mm) both in x and in y, "
+                "or thinner than its finger pads (19.5 mm)",
+            )
+        if unreachable:
+            raise BuildabilityError(
+                "out_of_reach", unreachable, f"blocks {_ids(unreachable)}: no arm posture grasps them top-down "
+                f"at their goal (the FR3 base is at {np.round(self.scenario.base_translation(), 3).tolist()} m)",
+            )
+        return result
+
+    # --- the plan -----------------------------------------------------------------------------------
+
+    def plan(self, structure: Structure, progress=None) -> Plan:
+        """The full plan; ``progress`` (a tqdm bar or None) advances by one per planned block."""
+        start = time.perf_counter()
+        validate_structure(structure)
+        if not structure.blocks:
+            raise BuildabilityError("no_stable_order", [], "the structure has no blocks")
+        judge = lp_stability(structure, self.library, validate=False)
+        if not judge.stable:
+            raise BuildabilityError("unstable", judge.falling, f"blocks {_ids(judge.falling)} would fall (fast judge)")
+        goals = rest_positions(structure)
+        self.travel_height = max(TRAVEL_HEIGHT, float(structure.lo_hi()[1][:, 2].max()) + 0.15)
+        supply = supply_positions(structure, self.scenario)
+        grasps = self.reachable_grasps(structure, supply, goals)
+        steps = assembly_order(structure, self.library, grasps, self.base_xy)
+
+        lo, hi = structure.lo_hi()
+        contacts = support_contacts(lo, hi)
+        placed: list[int] = []
+        q_now = full_q(fr3.Q_READY, fr3.FINGER_POSITION_UPPER)
+        plans = []
+        for step in steps:
+            t0 = time.perf_counter()
+            supports = tuple(
+                structure.blocks[j].id for j in contacts.lower[(contacts.upper == step.index) & (contacts.lower != TABLE)]
+            )
+            bp = self._plan_block(structure, step, supply, goals, placed, supports, q_now)
+            bp.planning_seconds = time.perf_counter() - t0
+            plans.append(bp)
+            placed.append(step.index)
+            q_now = bp.q["retreat"]
+            if progress is not None:
+                progress.update(1)
+        scene = build_planning_scene(self.scenario, self._fixed(structure, supply, goals, placed, None))
+        home = self._segment(scene, "home", [q_now, full_q(fr3.Q_READY, q_now[7])], [])
+        return Plan(structure, plans, supply, goals, home, time.perf_counter() - start)
+
+    def _fixed(self, structure, supply, goals, placed: list[int], exclude: int | None) -> list[FixedBox]:
+        """Blocks lying still: the placed ones at their goals, the others in the supply area."""
+        done = set(placed)
+        return [
+            FixedBox(b.id, goals[i] if i in done else supply[i], b.size)
+            for i, b in enumerate(structure.blocks)
+            if i != exclude
+        ]
+
+    def _plan_block(self, structure, step: Step, supply, goals, placed, supports, q_prev) -> BlockPlan:
+        i, g = step.index, step.grasp
+        block = structure.blocks[i]
+        bp = BlockPlan(block.id, i, g, supply[i], goals[i])
+        still = self._fixed(structure, supply, goals, placed, None)
+        pick_scene = build_planning_scene(self.scenario, still, pad_exempt=(block.id,))
+        others = [b for b in still if b.id != block.id]
+        carry_scene = build_planning_scene(self.scenario, others, HeldBox(block.id, block.size, g.X_BT()), supports)
+        done = self._fixed(structure, supply, goals, [*placed, i], None)
+        release_scene = build_planning_scene(self.scenario, done, pad_exempt=(block.id, *supports))
+
+        # Heights: come down onto and lift the block from above its supply neighbours; lower it onto its
+        # goal from above its nearby placed blocks.
+        grasp_pose = g.X_WT(supply[i])
+        neighbours = [
+            2 * supply[j][2]
+            for j in range(len(supply))
+            if j not in placed and np.linalg.norm(supply[j][:2] - supply[i][:2]) < SUPPLY_NEARBY
+        ]
+        approach = max(APPROACH, max(neighbours) + CLEARANCE - grasp_pose.translation()[2])
+        lift = max(approach, max(neighbours) + CLEARANCE - (supply[i][2] - block.size[2] / 2))
+        place_pose = g.X_WT(goals[i] + [0.0, 0.0, PLACE_DROP])
+        bottom = goals[i][2] - block.size[2] / 2
+        near_tops = [
+            goals[j][2] + structure.blocks[j].size[2] / 2
+            for j in placed
+            if np.linalg.norm(goals[j][:2] - goals[i][:2]) < NEARBY + structure.blocks[j].size[:2].max() / 2
+        ]
+        descent = max(MIN_DESCENT, max(near_tops, default=0.0) + CLEARANCE - bottom)
+        bp.poses = {
+            "pre_grasp": _raised(grasp_pose, approach),
+            "grasp": grasp_pose,
+            "lift": _raised(grasp_pose, lift),
+            "pre_place": _raised(place_pose, descent),
+            "place": place_pose,
+            "release": place_pose,
+            "retreat": _raised(place_pose, descent),
+        }
+        opened, held = g.finger_open, g.width / 2
+        seed = _seed_towards(self.base_xy, supply[i], g)
+        q = bp.q
+        q["pre_grasp"] = self._ik(pick_scene, bp, "pre_grasp", opened, seed)
+        q["grasp"], approach_via = self._straight(pick_scene, bp, "pre_grasp", "grasp", opened)
+        q["lift"], lift_via = self._straight(carry_scene, bp, "grasp", "lift", held, q_start=full_q(q["grasp"], held))
+        q["pre_place"] = self._ik(carry_scene, bp, "pre_place", held, _seed_towards(self.base_xy, goals[i], g))
+        q["place"], descent_via = self._straight(carry_scene, bp, "pre_place", "place", held)
+        q["release"] = self._ik(release_scene, bp, "release", opened, q["place"])
+        q["retreat"], retreat_via = self._straight(release_scene, bp, "release", "retreat", opened)
+
+        # The transfer to the supply keeps the previous opening; the fingers change it above the block.
+        transit_end = full_q(q["pre_grasp"], q_prev[7])
+        bp.segments = [
+            self._segment(pick_scene, "transit", [q_prev, transit_end], [], block.id),
+            self._segment(pick_scene, "approach", approach_via, [bp.poses["pre_grasp"], bp.poses["grasp"]], block.id),
+            self._segment(carry_scene, "lift", lift_via, [bp.poses["grasp"], bp.poses["lift"]], block.id),
+            self._segment(carry_scene, "transport", [full_q(q["lift"], held), q["pre_place"]], [], block.id),
+            self._segment(carry_scene, "descent", descent_via, [bp.poses["pre_place"], bp.poses["place"]], block.id),
+            self._segment(release_scene, "retreat", retreat_via, [bp.poses["release"], bp.poses["retreat"]], block.id),
+        ]
+        return bp
+
+    def _ik(self, scene: PlanningScene, bp: BlockPlan, name: str, finger: float, seed) -> np.ndarray:
+        q = solve_ik(scene, bp.poses[name], finger, seed, rng=self.rng)
+        if q is None:
+            raise BuildabilityError(
+                "no_trajectory", [bp.id], f"block {bp.id}: no collision-free arm posture for its {name} pose"
+            )
+        return q
+
+    def _straight(self, scene, bp: BlockPlan, start: str, end: str, finger: float, q_start=None):
+        """IK via-points every VIA_STEP along the straight TCP move from pose ``start`` to ``end``."""
+        X0, X1 = bp.poses[start], bp.poses[end]
+        length = float(np.linalg.norm(X1.translation() - X0.translation()))
+        via = [full_q(q_start if q_start is not None else bp.q[start], finger)]
+        for s in np.linspace(0, 1, max(2, int(np.ceil(length / VIA_STEP)) + 1))[1:]:
+            X = RigidTransform(X0.rotation(), (1 - s) * X0.translation() + s * X1.translation())
+            q = solve_ik(scene, X, finger, via[-1], restarts=0, rng=self.rng)
+            if q is None:
+                raise BuildabilityError(
+                    "no_trajectory", [bp.id], f"block {bp.id}: the straight move from {start} to {end} collides "
+                    "or leaves the arm's reach",
+                )
+            via.append(q)
+        return via[-1], via
+
+    def _segment(self, scene, name: str, via, line: list[RigidTransform], block_id: int | None = None) -> Segment:
+        try:
+            if line:
+                return plan_segment(scene, name, via, straight=line[0], straight_end=line[1].translation())
+            try:
+                return plan_segment(scene, name, via)
+            except TrajectoryError as exc:
+                error = exc
+            # Seed again through IK via-points straight above both ends at the travel height.
+            for extra, n_ctrl in ((0.0, 16), (0.1, 12), (0.05, 20)):
+                try:
+                    return plan_segment(scene, name, self._over_the_top(scene, via[0], via[-1], extra), control_points=n_ctrl)
+                except TrajectoryError as exc:
+                    error = exc
+            raise error
+        except TrajectoryError as exc:
+            who = f"block {block_id}" if block_id is not None else "the return home"
+            raise BuildabilityError("no_trajectory", [] if block_id is None else [block_id], f"{who}: {exc}") from None
+
+    def _over_the_top(self, scene: PlanningScene, q0: np.ndarray, q1: np.ndarray, extra: float) -> list[np.ndarray]:
+        plant, ctx = scene.plant, scene.plant_context
+        via = [q0]
+        for q in (q0, q1):
+            scene.set_q(q)
+            X = plant.CalcRelativeTransform(ctx, plant.world_frame(), scene.tcp)
+            up = RigidTransform(X.rotation(), [*X.translation()[:2], max(X.translation()[2], self.travel_height + extra)])
+            q_up = solve_ik(scene, up, q[7], q, rng=self.rng)
+            if q_up is not None:
+                via.append(q_up)
+        return [*via, q1]
+
+
+def _ids(ids) -> str:
+    return ", ".join(str(i) for i in ids)

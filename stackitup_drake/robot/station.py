@@ -1,0 +1,159 @@
+"""The simulated build station: the scenario's FR3 and hand on the table, the blocks in the supply area,
+joint-level controllers and the planned joint trajectories as their references.
+
+Contact is the stability judge's (stability/sim.py: compliant-hydroelastic blocks on a rigid table, SAP
+"lagged" solver, 1 ms step), so the finished structure stands exactly as the judge says it would. The
+finger pads get compliant-hydroelastic rubber: the block is held by friction over a contact patch.
+
+Control: every arm joint and finger is a PD-controlled actuator of the plant (Drake's implicit PD in the
+SAP solver, stable at Franka's stiff joint-impedance gains). The arm adds an inverse-dynamics
+feedforward of the planned motion (gravity, Coriolis, M qddot); each finger's force is clamped at the
+scenario's grasp force by its actuator's effort limit, so commanding a closed hand squeezes the block
+with that force.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
+    AddContactMaterial,
+    Meshcat,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    ProximityProperties,
+    Role,
+    RoleAssign,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser, ProcessModelDirectives
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex, MultibodyForces, PdControllerGains, RigidBody
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, TrajectorySource
+from pydrake.trajectories import Trajectory
+
+from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.robot import fr3_model as fr3
+from stackitup_drake.robot.scenario import Scenario
+from stackitup_drake.stability.geometry import block_masses
+from stackitup_drake.stability.sim import DEFAULT_SETTINGS, SimSettings, add_blocks, add_table
+
+FINGER_BODIES = ("fr3_leftfinger", "fr3_rightfinger")
+
+
+@dataclass
+class Station:
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    arm: ModelInstanceIndex
+    hand: ModelInstanceIndex
+    blocks: dict[int, RigidBody]  # by block id
+    robot_bodies: list[RigidBody]
+
+
+class InverseDynamicsFeedforward(LeafSystem):
+    """tau = M(q_d) qddot_d + C(q_d, v_d) v_d - tau_g(q_d) for the arm, from the planned motion, on a
+    plant holding only the FR3 and the hand (the fingers open)."""
+
+    def __init__(self, scenario: Scenario):
+        super().__init__()
+        from pydrake.multibody.plant import MultibodyPlant as Plant
+
+        self._plant = Plant(0.0)
+        parser = Parser(self._plant)
+        parser.package_map().Add(fr3.FR3_PACKAGE, str(fr3.FR3_MODEL_DIR))
+        ProcessModelDirectives(scenario.model_directives(), self._plant, parser)
+        self._plant.Finalize()
+        self._context = self._plant.CreateDefaultContext()
+        self._forces = MultibodyForces(self._plant)
+        self.DeclareVectorInputPort("desired_state", 14)
+        self.DeclareVectorInputPort("desired_acceleration", 7)
+        self.DeclareVectorOutputPort("actuation", 7, self._calc)
+
+    def _calc(self, context, output: BasicVector) -> None:
+        x = self.get_input_port(0).Eval(context)
+        a = self.get_input_port(1).Eval(context)
+        self._plant.SetPositions(self._context, np.concatenate([x[:7], [0.04, 0.04]]))
+        self._plant.SetVelocities(self._context, np.concatenate([x[7:], [0.0, 0.0]]))
+        tau = self._plant.CalcInverseDynamics(self._context, np.concatenate([a, [0.0, 0.0]]), self._forces)
+        output.SetFromVector(tau[:7])
+
+
+def _pad_properties(scenario: Scenario) -> ProximityProperties:
+    cfg = scenario.pad_contact
+    props = ProximityProperties()
+    AddContactMaterial(dissipation=cfg.dissipation, friction=CoulombFriction(cfg.friction, cfg.friction),
+                       properties=props)
+    AddCompliantHydroelasticProperties(0.01, cfg.hydroelastic_modulus, props)
+    return props
+
+
+def build_station(
+    scenario: Scenario,
+    structure: Structure,
+    start_positions: np.ndarray,
+    arm_trajectory: Trajectory,
+    finger_trajectory: Trajectory,
+    library: BlockLibrary | None = None,
+    settings: SimSettings = DEFAULT_SETTINGS,
+    meshcat: Meshcat | None = None,
+) -> Station:
+    """The station with the blocks of ``structure`` at ``start_positions`` (N, 3), the arm following
+    ``arm_trajectory`` (7 joints) and each finger ``finger_trajectory`` (1 value: the joint position)."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    parser = Parser(plant)
+    parser.package_map().Add(fr3.FR3_PACKAGE, str(fr3.FR3_MODEL_DIR))
+    ProcessModelDirectives(scenario.model_directives(), parser)
+    arm = plant.GetModelInstanceByName("fr3")
+    hand = plant.GetModelInstanceByName("franka_hand")
+    arm_gains = scenario.arm_controller
+    for name, kp, kd in zip(fr3.ARM_JOINT_NAMES, arm_gains.kp, arm_gains.kd):
+        plant.GetJointActuatorByName(name, arm).set_controller_gains(PdControllerGains(p=kp, d=kd))
+    hand_cfg = scenario.hand_controller
+    for name in fr3.FINGER_JOINT_NAMES:
+        actuator = plant.GetJointActuatorByName(name, hand)
+        actuator.set_controller_gains(PdControllerGains(p=hand_cfg.kp, d=hand_cfg.kd))
+        actuator.set_effort_limit(hand_cfg.grasp_force)
+
+    add_table(plant, settings)
+    bodies = add_blocks(plant, structure, block_masses(structure, library, settings.density), settings, library)
+    for body, position in zip(bodies, start_positions):
+        plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(position))
+    plant.Finalize()
+    fr3.filter_table_collisions(plant, scene_graph, arm, [plant.world_body()])
+    inspector = scene_graph.model_inspector()
+    for finger in FINGER_BODIES:
+        for gid in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(finger, hand)):
+            assert inspector.GetProperties(gid, Role.kProximity) is not None
+            scene_graph.AssignRole(plant.get_source_id(), gid, _pad_properties(scenario), RoleAssign.kReplace)
+
+    arm_source = builder.AddNamedSystem("arm_reference", TrajectorySource(arm_trajectory, 1))
+    arm_accel = builder.AddNamedSystem("arm_acceleration", TrajectorySource(arm_trajectory.MakeDerivative(2)))
+    feedforward = builder.AddNamedSystem("inverse_dynamics_feedforward", InverseDynamicsFeedforward(scenario))
+    builder.Connect(arm_source.get_output_port(), plant.get_desired_state_input_port(arm))
+    builder.Connect(arm_source.get_output_port(), feedforward.get_input_port(0))
+    builder.Connect(arm_accel.get_output_port(), feedforward.get_input_port(1))
+    builder.Connect(feedforward.get_output_port(), plant.get_actuation_input_port(arm))
+
+    # The finger reference [q, qdot] of one finger, fanned out to both: [q, q, qdot, qdot].
+    finger_source = builder.AddNamedSystem("hand_reference", TrajectorySource(finger_trajectory, 1))
+    fan_out = builder.AddNamedSystem("hand_fan_out", MatrixGain(np.array([[1, 0], [1, 0], [0, 1], [0, 1]], float)))
+    builder.Connect(finger_source.get_output_port(), fan_out.get_input_port())
+    builder.Connect(fan_out.get_output_port(), plant.get_desired_state_input_port(hand))
+    zero = builder.AddSystem(ConstantVectorSource(np.zeros(2)))
+    builder.Connect(zero.get_output_port(), plant.get_actuation_input_port(hand))
+
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 30))
+    robot_bodies = [plant.get_body(b) for inst in (arm, hand) for b in plant.GetBodyIndices(inst)]
+    return Station(
+        builder.Build(), plant, scene_graph, arm, hand, {b.id: body for b, body in zip(structure.blocks, bodies)},
+        robot_bodies,
+    )
+
