@@ -5,7 +5,8 @@ Contact is the stability judge's (stability/sim.py: compliant-hydroelastic block
 "lagged" solver, 1 ms step), so the finished structure stands exactly as the judge says it would. The
 finger pads get compliant-hydroelastic rubber: the block is held by friction over a contact patch.
 
-Control: every arm joint and finger is a PD-controlled actuator of the plant (Drake's implicit PD in the
+The two fingers are coupled (a SAP coupler constraint, as the real hand's mimic joint). Control: every
+arm joint and finger is a PD-controlled actuator of the plant (Drake's implicit PD in the
 SAP solver, stable at Franka's stiff joint-impedance gains). The arm adds an inverse-dynamics
 feedforward of the planned motion (gravity, Coriolis, M qddot); each finger's force is clamped at the
 scenario's grasp force by its actuator's effort limit, so commanding a closed hand squeezes the block
@@ -81,6 +82,8 @@ class InverseDynamicsFeedforward(LeafSystem):
         self._plant.SetPositions(self._context, np.concatenate([x[:7], [0.04, 0.04]]))
         self._plant.SetVelocities(self._context, np.concatenate([x[7:], [0.0, 0.0]]))
         tau = self._plant.CalcInverseDynamics(self._context, np.concatenate([a, [0.0, 0.0]]), self._forces)
+        # CalcInverseDynamics applies only the given external forces, not gravity.
+        tau -= self._plant.CalcGravityGeneralizedForces(self._context)
         output.SetFromVector(tau[:7])
 
 
@@ -107,6 +110,12 @@ def build_station(
     ``arm_trajectory`` (7 joints) and each finger ``finger_trajectory`` (1 value: the joint position)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    # The table and blocks first: sim.add_blocks adds bodies to the default model instance, which the
+    # plant allows only while no other model instance exists.
+    add_table(plant, settings)
+    bodies = add_blocks(plant, structure, block_masses(structure, library, settings.density), settings, library)
+    for body, position in zip(bodies, start_positions):
+        plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(position))
     parser = Parser(plant)
     parser.package_map().Add(fr3.FR3_PACKAGE, str(fr3.FR3_MODEL_DIR))
     ProcessModelDirectives(scenario.model_directives(), parser)
@@ -121,10 +130,10 @@ def build_station(
         actuator.set_controller_gains(PdControllerGains(p=hand_cfg.kp, d=hand_cfg.kd))
         actuator.set_effort_limit(hand_cfg.grasp_force)
 
-    add_table(plant, settings)
-    bodies = add_blocks(plant, structure, block_masses(structure, library, settings.density), settings, library)
-    for body, position in zip(bodies, start_positions):
-        plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(position))
+    # The real hand's second finger mimics the first. Without the coupling, two force-clamped fingers hold a
+    # block in neutral balance and it slides sideways with the fingers whenever the hand accelerates.
+    finger1, finger2 = (plant.GetJointByName(name, hand) for name in fr3.FINGER_JOINT_NAMES)
+    plant.AddCouplerConstraint(finger1, finger2, 1.0, 0.0)
     plant.Finalize()
     fr3.filter_table_collisions(plant, scene_graph, arm, [plant.world_body()])
     inspector = scene_graph.model_inspector()

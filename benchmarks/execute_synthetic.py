@@ -1,0 +1,106 @@
+"""Simulated FR3 builds of synthetic structures: success rate, simulation speed, planning time per block.
+
+Structures: the generator's (StructureGenerator, seeds from --seed, only those of at most --max-blocks
+blocks) plus hand-made ones (two-pillar bridge, tower, row of bars). Success = every block within 5 mm and
+3 degrees of its goal, the finished structure standing, no contact between the robot and any block but the
+one it handles. Unbuildable structures (out of reach, ungraspable, no stable order, no trajectory) are
+reported with their reason and left out of the success rate.
+
+    python benchmarks/execute_synthetic.py --structures 30
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.errors import StackitupError
+from stackitup_drake.robot.execute import execute_dir
+from stackitup_drake.synth.generator import GeneratorConfig, StructureGenerator
+
+
+def hand_made(library: BlockLibrary) -> dict[str, Structure]:
+    def block(i, kind, x, y, z):
+        size = library[kind].size
+        return Block(i, kind, size, [x, y, z + size[2] / 2])
+
+    return {
+        "two-pillar bridge": Structure([
+            block(0, "column", -0.05, 0.0, 0.0), block(1, "column", 0.05, 0.0, 0.0), block(2, "bar", 0.0, 0.0, 0.10),
+        ]),
+        "tower of cubes": Structure([
+            block(0, "cube_l", 0.0, -0.05, 0.0), block(1, "cube_l", 0.0, -0.05, 0.05),
+            block(2, "cube_s", 0.0, -0.05, 0.10),
+        ]),
+        "two bridges side by side": Structure([
+            block(0, "tall", -0.15, 0.0, 0.0), block(1, "tall", -0.05, 0.0, 0.0), block(2, "board", -0.10, 0.0, 0.15),
+            block(3, "cube_l", 0.15, 0.05, 0.0), block(4, "cube_s", 0.15, 0.05, 0.05),
+        ]),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--structures", type=int, default=30, help="generator structures (plus 3 hand-made)")
+    parser.add_argument("--max-blocks", type=int, default=8)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, help="keep each run's folder here (default: a temporary folder)")
+    args = parser.parse_args()
+
+    library = BlockLibrary.default()
+    generator = StructureGenerator(library, GeneratorConfig(min_blocks=2, max_blocks=args.max_blocks))
+    cases = dict(hand_made(library))
+    seed = args.seed
+    while len(cases) < args.structures + 3:
+        structure = generator.generate(seed)
+        if len(structure) <= args.max_blocks:
+            cases[f"generator seed {seed}"] = structure
+        seed += 1
+
+    root = args.out or Path(tempfile.mkdtemp(prefix="execute-bench-"))
+    rows, reasons = [], collections.Counter()
+    start = time.perf_counter()
+    for k, (name, structure) in enumerate(cases.items(), 1):
+        folder = root / f"case{k:02d}"
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "structure.json").write_text(json.dumps(structure.to_dict()))
+        try:
+            result = execute_dir(folder, library, html=False, progress=False)
+        except StackitupError as exc:
+            reason = str(exc).split("(")[1].split(")")[0] if "(" in str(exc) else "error"
+            reasons[reason] += 1
+            print(f"[{k:2d}/{len(cases)}] {name}: {len(structure)} blocks: UNBUILDABLE: {exc}", flush=True)
+            continue
+        worst = max(b["position_error_m"] for b in result.blocks)
+        worst_angle = max(b["angle_error_deg"] for b in result.blocks)
+        rows.append((result, len(structure)))
+        print(f"[{k:2d}/{len(cases)}] {name}: {len(structure)} blocks: {'success' if result.success else 'FAILED'}; "
+              f"worst error {worst * 1000:.1f} mm {worst_angle:.2f} deg, standing {result.final_stability:.2f}, "
+              f"{len(result.collisions)} robot contacts; sim {result.sim_time_s:.1f} s in {result.wall_time_s:.1f} s "
+              f"({result.sim_time_s / result.wall_time_s:.2f}x real time); planning "
+              f"{result.planning_time_s / len(structure):.2f} s/block", flush=True)
+
+    n_built = len(rows)
+    successes = sum(r.success for r, _ in rows)
+    sim = sum(r.sim_time_s for r, _ in rows)
+    wall = sum(r.wall_time_s for r, _ in rows)
+    per_block = np.concatenate([r.planning_time_per_block_s for r, _ in rows]) if rows else np.zeros(1)
+    print()
+    print(f"structures: {len(cases)} ({args.structures} from the generator, <= {args.max_blocks} blocks, + 3 hand-made)")
+    print(f"buildable (planned): {n_built}; unbuildable: {len(cases) - n_built} ({dict(reasons)})")
+    print(f"success rate of buildable: {successes}/{n_built} = {successes / max(n_built, 1):.1%}")
+    print(f"simulation speed: {sim:.0f} sim s in {wall:.0f} wall s = {sim / max(wall, 1e-9):.2f}x real time")
+    print(f"planning time per block: mean {per_block.mean():.2f} s, median {np.median(per_block):.2f} s, "
+          f"max {per_block.max():.2f} s")
+    print(f"total wall time {time.perf_counter() - start:.0f} s; runs in {root}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,218 @@
+"""``stackitup execute DIR``: plan, then simulate the FR3 building DIR/structure.json, and judge the result.
+
+Success: every block within 5 mm and 3 degrees of its goal, the finished structure standing (no block
+moves while it stands alone for timeline.SETTLE_TIME), and no contact between the robot and any block
+other than the one it is handling. Writes DIR/execution.json, the exported plan (plan.json,
+plan_trajectory.csv) and a self-contained Meshcat replay (replay.html).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus
+from tqdm import tqdm
+
+from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.errors import StackitupError
+from stackitup_drake.io import staged_output, write_bytes_atomic, write_json_atomic
+from stackitup_drake.robot.export import plan_to_dict, trajectory_csv
+from stackitup_drake.robot.order import BuildabilityError
+from stackitup_drake.robot.planner import Plan, Planner
+from stackitup_drake.robot.scenario import Scenario, load_scenario
+from stackitup_drake.robot.station import Station, build_station
+from stackitup_drake.robot.timeline import SETTLE_TIME, Timeline, build_timeline
+from stackitup_drake.stability.sim import DEFAULT_SETTINGS
+
+POSITION_TOL = 0.005  # m
+ANGLE_TOL_DEG = 3.0
+_MONITOR_DT = 0.01  # s between contact checks
+
+
+@dataclass
+class Collision:
+    time: float
+    robot_body: str
+    block_id: int
+    phase: str
+
+
+@dataclass
+class ExecutionResult:
+    success: bool
+    final_stability: float
+    blocks: list[dict]
+    sim_time_s: float
+    wall_time_s: float
+    planning_time_s: float
+    planning_time_per_block_s: list[float]
+    collisions: list[Collision] = field(default_factory=list)
+    plan: Plan | None = None
+
+    def to_dict(self) -> dict:
+        return {
+            "success": self.success,
+            "final_stability": self.final_stability,
+            "blocks": self.blocks,
+            "sim_time_s": round(self.sim_time_s, 3),
+            "wall_time_s": round(self.wall_time_s, 3),
+            "real_time_factor": round(self.sim_time_s / max(self.wall_time_s, 1e-9), 3),
+            "planning_time_s": round(self.planning_time_s, 3),
+            "planning_time_per_block_s": [round(t, 3) for t in self.planning_time_per_block_s],
+            "order": self.plan.order if self.plan is not None else [],
+            "collisions": [c.__dict__ for c in self.collisions[:20]],
+            "n_collisions": len(self.collisions),
+        }
+
+
+class _ContactMonitor:
+    """Records contacts between robot bodies and blocks other than the one being handled."""
+
+    def __init__(self, station: Station, timeline: Timeline):
+        self.station = station
+        self.phases = timeline.phases
+        plant = station.plant
+        self.robot = {int(b.index()): b.name() for b in station.robot_bodies}
+        self.block_of = {int(body.index()): bid for bid, body in station.blocks.items()}
+        inspector = station.scene_graph.model_inspector()
+        self.body_of_geometry = {
+            gid: int(plant.GetBodyFromFrameId(inspector.GetFrameId(gid)).index())
+            for gid in inspector.GetAllGeometryIds()
+            if plant.GetBodyFromFrameId(inspector.GetFrameId(gid)) is not None
+        }
+        self.collisions: list[Collision] = []
+        self._next = 0.0
+        self._phase = 0
+
+    def __call__(self, root_context) -> EventStatus:
+        t = root_context.get_time()
+        if t < self._next:
+            return EventStatus.Succeeded()
+        self._next = t + _MONITOR_DT
+        while self._phase + 1 < len(self.phases) and self.phases[self._phase].t1 <= t:
+            self._phase += 1
+        phase = self.phases[self._phase]
+        plant = self.station.plant
+        results = plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(root_context))
+        pairs = [
+            (int(results.point_pair_contact_info(k).bodyA_index()), int(results.point_pair_contact_info(k).bodyB_index()))
+            for k in range(results.num_point_pair_contacts())
+        ]
+        for k in range(results.num_hydroelastic_contacts()):
+            surface = results.hydroelastic_contact_info(k).contact_surface()
+            pairs.append((self.body_of_geometry[surface.id_M()], self.body_of_geometry[surface.id_N()]))
+        for a, b in pairs:
+            for robot, other in ((a, b), (b, a)):
+                if robot in self.robot and other in self.block_of and self.block_of[other] != phase.block_id:
+                    self.collisions.append(Collision(round(t, 3), self.robot[robot], self.block_of[other], phase.name))
+        return EventStatus.Succeeded()
+
+
+def simulate_plan(
+    plan: Plan,
+    scenario: Scenario,
+    library: BlockLibrary | None,
+    *,
+    meshcat: Meshcat | None = None,
+    progress: bool = True,
+) -> tuple[ExecutionResult, Station]:
+    timeline = build_timeline(plan, scenario.hand_controller)
+    structure = plan.structure
+    station = build_station(scenario, structure, plan.supply, timeline.arm, timeline.finger, library, meshcat=meshcat)
+    simulator = Simulator(station.diagram)
+    monitor = _ContactMonitor(station, timeline)
+    simulator.set_monitor(monitor)
+    plant = station.plant
+    context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
+    if meshcat is not None:
+        meshcat.StartRecording(set_visualizations_while_recording=False)
+    start = time.perf_counter()
+    simulator.Initialize()
+    standing_start = None
+    with tqdm(total=round(timeline.duration, 1), unit="sim s", desc="simulating", disable=not progress,
+              bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]") as bar:
+        for phase in timeline.phases:
+            if phase.name == "settle":
+                standing_start = _poses(plant, context, station, structure)
+            simulator.AdvanceTo(phase.t1)
+            bar.set_postfix_str(f"block {phase.block_id} {phase.name}" if phase.block_id is not None else phase.name)
+            bar.update(round(phase.t1, 1) - bar.n)
+    wall = time.perf_counter() - start
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+
+    final = _poses(plant, context, station, structure)
+    blocks = []
+    within = []
+    for k, block in enumerate(structure.blocks):
+        p, R = final[k]
+        error = float(np.linalg.norm(p - plan.goals[k]))
+        angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+        blocks.append({"id": block.id, "position_error_m": round(error, 5), "angle_error_deg": round(angle, 3)})
+        within.append(error <= POSITION_TOL and angle <= ANGLE_TOL_DEG)
+    stayed = [
+        np.linalg.norm(final[k][0] - standing_start[k][0]) < DEFAULT_SETTINGS.move_tol
+        and _angle(final[k][1], standing_start[k][1]) < DEFAULT_SETTINGS.turn_tol
+        for k in range(len(structure))
+    ]
+    stability = float(np.mean(stayed))
+    success = all(within) and stability == 1.0 and not monitor.collisions
+    result = ExecutionResult(
+        success, stability, blocks, float(simulator.get_context().get_time()), wall, plan.planning_seconds,
+        [b.planning_seconds for b in plan.blocks], monitor.collisions, plan,
+    )
+    return result, station
+
+
+def _poses(plant, context, station: Station, structure: Structure) -> list[tuple[np.ndarray, np.ndarray]]:
+    out = []
+    for block in structure.blocks:
+        X = plant.EvalBodyPoseInWorld(context, station.blocks[block.id])
+        out.append((X.translation().copy(), X.rotation().matrix().copy()))
+    return out
+
+
+def _angle(R1: np.ndarray, R2: np.ndarray) -> float:
+    return float(np.arccos(np.clip((np.trace(R1.T @ R2) - 1) / 2, -1.0, 1.0)))
+
+
+def execute_dir(
+    directory: str | Path,
+    library: BlockLibrary | None = None,
+    scenario_path: str | Path | None = None,
+    *,
+    html: bool = True,
+    progress: bool = True,
+    seed: int = 0,
+) -> ExecutionResult:
+    """Plan and simulate the build of DIR/structure.json; write the outputs into DIR atomically. An
+    unbuildable structure raises StackitupError with the reason and the blocks concerned."""
+    directory = Path(directory)
+    path = directory / "structure.json"
+    if not path.is_file():
+        raise StackitupError(f"{path}: no such file (run `stackitup build` first, or write one)")
+    library = library or BlockLibrary.default()
+    structure = Structure.load(path, library)
+    scenario = load_scenario(scenario_path)
+    planner = Planner(scenario, library, seed=seed)
+    with tqdm(total=len(structure), unit="block", desc="planning", disable=not progress) as bar:
+        try:
+            plan = planner.plan(structure, progress=bar)
+        except BuildabilityError as exc:
+            raise StackitupError(str(exc)) from None
+    meshcat = Meshcat() if html else None
+    result, _ = simulate_plan(plan, scenario, library, meshcat=meshcat, progress=progress)
+    timeline = build_timeline(plan, scenario.hand_controller)
+    with staged_output(directory) as stage:
+        write_json_atomic(stage / "execution.json", result.to_dict())
+        write_json_atomic(stage / "plan.json", plan_to_dict(plan, scenario, timeline))
+        write_bytes_atomic(stage / "plan_trajectory.csv", trajectory_csv(timeline).encode("utf-8"))
+        if meshcat is not None:
+            write_bytes_atomic(stage / "replay.html", meshcat.StaticHtml().encode("utf-8"))
+    return result

@@ -1,0 +1,108 @@
+"""The plan laid out in time: one arm joint trajectory and one finger command for the whole build, and
+the phases (which block, which motion) that the execution monitor and the export need.
+
+Per block: transit -> open (to the block's opening, above it) -> approach -> close -> lift -> transport
+-> descent -> release -> retreat; then home and settle. The fingers move at the scenario's finger speed.
+Closing commands the fingers fully shut: the force clamp (the actuators' effort limit) then squeezes the
+block with the grasp force. Releasing first sets the command back to the fingers' actual position, so
+the squeeze stops at once, then opens them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.trajectories import PiecewisePolynomial
+
+from stackitup_drake.robot import fr3_model as fr3
+from stackitup_drake.robot.planner import Plan
+from stackitup_drake.robot.scenario import HandControllerConfig
+
+SAMPLE_DT = 0.01  # s between samples of the optimised B-splines in the arm trajectory
+SQUEEZE_TIME = 0.3  # s the closed fingers hold still before the lift
+RELEASE_PAUSE = 0.15  # s after opening before the retreat
+SETTLE_TIME = 1.0  # s the finished structure stands, the arm at home, before it is judged
+
+
+@dataclass(frozen=True)
+class Phase:
+    name: str
+    block_id: int | None
+    t0: float
+    t1: float
+
+
+@dataclass
+class Timeline:
+    arm: PiecewisePolynomial  # 7 joints
+    finger: PiecewisePolynomial  # 1: each finger's joint position command
+    phases: list[Phase]
+
+    @property
+    def duration(self) -> float:
+        return self.phases[-1].t1
+
+
+class _Builder:
+    def __init__(self, q0: np.ndarray, finger0: float):
+        self.t = 0.0
+        self.times = [0.0]
+        self.q = [q0[:7]]
+        self.qd = [np.zeros(7)]
+        self.finger_t = [0.0]
+        self.finger_v = [finger0]
+        self.phases: list[Phase] = []
+
+    def motion(self, name: str, block_id, trajectory) -> None:
+        t0, t1 = trajectory.start_time(), trajectory.end_time()
+        n = max(2, int(np.ceil((t1 - t0) / SAMPLE_DT)) + 1)
+        for s in np.linspace(t0, t1, n)[1:]:
+            self.times.append(self.t + s - t0)
+            self.q.append(trajectory.value(s).ravel()[:7])
+            self.qd.append(trajectory.EvalDerivative(s, 1).ravel()[:7] if s < t1 else np.zeros(7))
+        self._phase(name, block_id, t1 - t0)
+
+    def fingers(self, name: str, block_id, targets: list[tuple[float, float]]) -> None:
+        """Hold the arm while the finger command goes through (duration, value) ramps."""
+        start = self.t
+        for duration, value in targets:
+            self.finger_t.append(self.finger_t[-1] + duration if self.finger_t[-1] >= start else start + duration)
+            self.finger_v.append(value)
+        total = self.finger_t[-1] - start
+        self.times.append(self.t + total)
+        self.q.append(self.q[-1])
+        self.qd.append(np.zeros(7))
+        self._phase(name, block_id, total)
+
+    def _phase(self, name: str, block_id, duration: float) -> None:
+        self.phases.append(Phase(name, block_id, self.t, self.t + duration))
+        self.t += duration
+        # The finger command holds its last value through arm motions.
+        if self.finger_t[-1] < self.t:
+            self.finger_t.append(self.t)
+            self.finger_v.append(self.finger_v[-1])
+
+
+def build_timeline(plan: Plan, hand: HandControllerConfig) -> Timeline:
+    finger = fr3.FINGER_POSITION_UPPER
+    b = _Builder(np.array(fr3.Q_READY), finger)
+    speed = hand.speed
+    for bp in plan.blocks:
+        transit, approach, lift, transport, descent, retreat = bp.segments
+        opened, width = bp.grasp.finger_open, bp.grasp.width / 2
+        b.motion("transit", bp.id, transit.trajectory)
+        b.fingers("open", bp.id, [(abs(opened - finger) / speed + 0.05, opened)])
+        b.motion("approach", bp.id, approach.trajectory)
+        b.fingers("close", bp.id, [(opened / speed, 0.0), (SQUEEZE_TIME, 0.0)])
+        b.motion("lift", bp.id, lift.trajectory)
+        b.motion("transport", bp.id, transport.trajectory)
+        b.motion("descent", bp.id, descent.trajectory)
+        b.fingers("release", bp.id, [(0.01, width), ((opened - width) / speed, opened), (RELEASE_PAUSE, opened)])
+        b.motion("retreat", bp.id, retreat.trajectory)
+        finger = opened
+    b.motion("home", None, plan.home.trajectory)
+    b.fingers("settle", None, [(SETTLE_TIME, finger)])
+    arm = PiecewisePolynomial.CubicHermite(np.array(b.times), np.array(b.q).T, np.array(b.qd).T)
+    fingers = PiecewisePolynomial.FirstOrderHold(np.array(b.finger_t), np.array(b.finger_v)[None, :])
+    return Timeline(arm, fingers, b.phases)
