@@ -160,6 +160,24 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_execute(args: argparse.Namespace) -> int:
+    from stackitup_drake.blocks import BlockLibrary
+    from stackitup_drake.robot.execute import execute_dir
+
+    library = BlockLibrary.resolve(args.library)
+    result = execute_dir(args.dir, library, args.scenario, html=not args.no_html, seed=args.seed)
+    worst = max(b["position_error_m"] for b in result.blocks)
+    worst_angle = max(b["angle_error_deg"] for b in result.blocks)
+    print(f"{'built' if result.success else 'FAILED to build'} {len(result.blocks)} blocks in order {result.plan.order}: "
+          f"worst error {worst * 1000:.1f} mm, {worst_angle:.2f} deg; standing {result.final_stability:.0%}; "
+          f"{len(result.collisions)} robot-block contacts; {result.sim_time_s:.1f} sim s in {result.wall_time_s:.1f} s "
+          f"({result.sim_time_s / max(result.wall_time_s, 1e-9):.2f}x real time); planning "
+          f"{result.planning_time_s:.1f} s")
+    outputs = ["execution.json", "plan.json", "plan_trajectory.csv"] + ([] if args.no_html else ["replay.html"])
+    print("wrote " + ", ".join(str(args.dir / name) for name in outputs))
+    return 0 if result.success else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stackitup",
@@ -268,6 +286,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, help="also write every build and evaluation.json here")
     p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser(
+        "execute",
+        help="simulate the FR3 building DIR/structure.json in Drake: execution.json, the plan, a Meshcat replay",
+        description="Plan the build (assembly order, grasps, IK key poses, collision-free joint trajectories) and "
+        "simulate the FR3 picking each block from the supply area and placing it. Writes DIR/execution.json "
+        "{success, final_stability, blocks, sim_time_s, wall_time_s}, the plan for a real robot (DIR/plan.json, "
+        "DIR/plan_trajectory.csv) and DIR/replay.html. A structure that cannot be built is an error naming the "
+        "reason and the blocks. Exit status 1 when the simulated build fails.",
+    )
+    p.add_argument("dir", type=Path, help="folder with structure.json (from `stackitup build`)")
+    p.add_argument("--library", type=Path, help="block library for masses (default: the shipped toy blocks)")
+    p.add_argument("--scenario", type=Path, help="station scenario YAML (default: models/fr3/build_station.scenario.yaml)")
+    p.add_argument("--no-html", action="store_true", help="skip the Meshcat replay (faster)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the IK random restarts")
+    p.set_defaults(func=_cmd_execute)
     return parser
 
 
