@@ -1,0 +1,110 @@
+"""Composed grounding of whole relation graphs, three ways, and how its time grows with the graph.
+
+    python benchmarks/grounding.py [--n 200] [--candidates 16] [--seed 0] [--timing-only]
+
+Graphs: the full relation graphs (all 34 relation types the classifiers find) of random verified-stable
+structures of 5 to 20 blocks from the generator (seeds not used for training: 10_000_000 + k). For each,
+K candidates are sampled and the best one kept (stable by the fast judge first, then most relations):
+
+- raw: the composed diffusion samples (annealed ULA), no refinement;
+- samples + refinement: the exact refinement applied to those samples (what `stackitup ground` does);
+- refinement alone: the same refinement from uniformly random poses in the workspace (no diffusion).
+
+Targets: samples + refinement satisfies >= 95 % of all relations and >= 90 % of the results stand by the
+fast judge; grounding a 10-block graph with K = 16 takes <= 3 s. Times for 5, 10, 20 and 40 blocks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.diffusion.refine import refine
+from stackitup_drake.diffusion.sampler import RelationModels, sample_poses
+from stackitup_drake.grounding.ground import _instances, ground_graph, relation_satisfaction
+from stackitup_drake.relations.graph import graph_from_structure
+from stackitup_drake.stability.lp import lp_stability
+from stackitup_drake.synth.generator import WORKSPACE_HI, WORKSPACE_LO, GeneratorConfig, StructureGenerator
+
+SEED_BASE = 10_000_000
+
+
+def _best(graph, sizes, library, candidates_positions):
+    best = None
+    for positions in candidates_positions:
+        s = Structure([Block(b.id, b.type, sizes[k], positions[k]) for k, b in enumerate(graph.blocks)])
+        sat = relation_satisfaction(s, graph.relations)
+        stable = lp_stability(s, library, validate=False).stable
+        if best is None or (stable, sat) > best:
+            best = (stable, sat)
+    return best
+
+
+def quality(args, library, models) -> None:
+    gen = StructureGenerator(library, GeneratorConfig(min_blocks=5, max_blocks=20))
+    rows = {"raw composed samples": [], "samples + refinement": [], "refinement alone (random poses)": []}
+    rng = np.random.default_rng(args.seed)
+    for k in tqdm(range(args.n), desc="graphs"):
+        structure = gen.generate(SEED_BASE + args.seed * 100_000 + k)
+        graph = graph_from_structure(structure)
+        sizes = np.array([b.size for b in structure.blocks])
+        samples = sample_poses(models, sizes, _instances(graph), candidates=args.candidates, seed=k,
+                               levels=args.levels, langevin_steps=args.langevin_steps)
+        ids = [b.id for b in graph.blocks]
+        refined = [refine(s, sizes, graph.relations, ids) for s in samples]
+        lo, hi = np.asarray(WORKSPACE_LO), np.asarray(WORKSPACE_HI)
+        random = [refine(lo + rng.random((len(sizes), 3)) * (hi - lo), sizes, graph.relations, ids)
+                  for _ in range(args.candidates)]
+        rows["raw composed samples"].append(_best(graph, sizes, library, samples))
+        rows["samples + refinement"].append(_best(graph, sizes, library, refined))
+        rows["refinement alone (random poses)"].append(_best(graph, sizes, library, random))
+    print(f"\n{args.n} graphs of 5-20 blocks, best of K = {args.candidates} candidates each")
+    print(f"{'':34s}{'relations satisfied':>22s}{'stable (fast judge)':>22s}")
+    for name, vals in rows.items():
+        stable = np.mean([v[0] for v in vals]) * 100
+        sat = np.mean([v[1] for v in vals]) * 100
+        print(f"{name:34s}{sat:21.1f}%{stable:21.1f}%")
+
+
+def timing(args, library, models) -> None:
+    print(f"\ngrounding time (ground_graph, K = {args.candidates}, {args.levels} levels x {args.langevin_steps} "
+          "Langevin steps, refinement and judging included)")
+    for n in (5, 10, 20, 40):
+        gen = StructureGenerator(library, GeneratorConfig(min_blocks=n, max_blocks=n))
+        times, sizes = [], []
+        for k in range(args.timing_graphs):
+            structure = gen.generate(SEED_BASE + 7_000_000 + 1000 * n + k, n_blocks=n)
+            graph = graph_from_structure(structure)
+            start = time.perf_counter()
+            ground_graph(graph, library, models, candidates=args.candidates, seed=k, levels=args.levels,
+                         langevin_steps=args.langevin_steps, use_sketch=False)
+            times.append(time.perf_counter() - start)
+            sizes.append(len(structure))
+        print(f"  {n:3d} blocks (got {np.mean(sizes):.1f}): median {np.median(times):.2f} s, max {max(times):.2f} s")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=200)
+    ap.add_argument("--candidates", type=int, default=16)
+    ap.add_argument("--levels", type=int, default=40)
+    ap.add_argument("--langevin-steps", type=int, default=3)
+    ap.add_argument("--timing-graphs", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--timing-only", action="store_true")
+    args = ap.parse_args()
+    torch.set_num_threads(2)
+    library = BlockLibrary.default()
+    models = RelationModels()
+    if not args.timing_only:
+        quality(args, library, models)
+    timing(args, library, models)
+
+
+if __name__ == "__main__":
+    main()
