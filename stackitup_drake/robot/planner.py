@@ -122,6 +122,7 @@ class Planner:
         if unreachable:
             raise BuildabilityError(
                 "out_of_reach", unreachable, f"blocks {_ids(unreachable)}: no arm posture grasps them top-down "
+                f"in the supply area or "
                 f"at their goal (the FR3 base is at {np.round(self.scenario.base_translation(), 3).tolist()} m)",
             )
         return result

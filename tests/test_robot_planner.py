@@ -1,0 +1,127 @@
+"""Planning for the FR3: scenario, supply, grasps, assembly order, IK key poses and KTO trajectories."""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pytest
+
+from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.robot import fr3_model as fr3
+from stackitup_drake.robot.grasps import MAX_GRASP_WIDTH, candidate_grasps, finger_boxes
+from stackitup_drake.robot.order import BuildabilityError, assembly_order
+from stackitup_drake.robot.planner import Planner
+from stackitup_drake.robot.scenario import load_scenario
+from stackitup_drake.robot.supply import supply_positions
+from stackitup_drake.robot.trajectories import check_limits
+
+LIB = BlockLibrary.default()
+
+
+def block(i, kind, x, y, z):
+    size = LIB[kind].size
+    return Block(i, kind, size, [x, y, z + size[2] / 2])
+
+
+BRIDGE = Structure([block(0, "column", -0.05, 0.0, 0.0), block(1, "column", 0.05, 0.0, 0.0),
+                    block(2, "bar", 0.0, 0.0, 0.10)])
+
+
+@cache
+def bridge_plan():
+    return Planner(load_scenario(), LIB, seed=0).plan(BRIDGE)
+
+
+def test_scenario_loads():
+    scenario = load_scenario()
+    assert scenario.plant_config.time_step == 1e-3
+    assert scenario.plant_config.discrete_contact_approximation == "lagged"
+    np.testing.assert_allclose(scenario.base_translation(), [0.0, 0.45, 0.0])
+
+
+def test_supply_is_outside_the_site_and_spaced():
+    scenario = load_scenario()
+    p = supply_positions(BRIDGE, scenario)
+    sizes = np.array([b.size for b in BRIDGE.blocks])
+    np.testing.assert_allclose(p[:, 2], sizes[:, 2] / 2)
+    lo, hi = p - sizes / 2, p + sizes / 2
+    site_hi = np.array(scenario.build_site.hi[:2]) + scenario.supply.keep_out
+    site_lo = np.array(scenario.build_site.lo[:2]) - scenario.supply.keep_out
+    assert not ((lo[:, :2] < site_hi) & (hi[:, :2] > site_lo)).all(axis=1).any()
+    for i in range(len(p)):
+        for j in range(i):
+            gap = np.maximum(lo[i, :2] - hi[j, :2], lo[j, :2] - hi[i, :2]).max()
+            assert gap >= scenario.supply.spacing - 1e-9
+
+
+def test_grasps_narrow_axis_first_and_fingers_clear_the_block():
+    grasps = candidate_grasps(LIB["bar"].size, natural_yaw=-np.pi / 2)
+    assert [g.axis for g in grasps] == [1]  # 12 cm along x is too wide for the hand
+    g = grasps[0]
+    assert g.width == pytest.approx(0.03) and g.opening <= fr3.HAND_MAX_OPENING
+    f_lo, f_hi = finger_boxes(g, [0.0, 0.0, 0.015], top=1.0)
+    assert (f_lo[:, 1] >= 0.015 - 1e-9).any() and (f_hi[:, 1] <= -0.015 + 1e-9).any()
+    assert candidate_grasps([0.1, 0.1, 0.05], 0.0) == []  # wider than MAX_GRASP_WIDTH both ways
+    assert MAX_GRASP_WIDTH < fr3.HAND_MAX_OPENING
+
+
+def test_order_puts_supports_first():
+    grasps = [candidate_grasps(b.size, -np.pi / 2) for b in BRIDGE.blocks]
+    steps = assembly_order(BRIDGE, LIB, grasps, np.array([0.0, 0.45]))
+    assert [s.index for s in steps][-1] == 2
+
+
+def test_no_stable_order_is_reported_with_blocks():
+    # Two bars touching along y: the second can be grasped neither across y (the first is in the way of
+    # the fingers) nor across x (12 cm).
+    structure = Structure([block(0, "bar", 0.0, 0.0, 0.0), block(1, "bar", 0.0, 0.03, 0.0)])
+    grasps = [candidate_grasps(b.size, -np.pi / 2) for b in structure.blocks]
+    with pytest.raises(BuildabilityError) as info:
+        assembly_order(structure, LIB, grasps, np.array([0.0, 0.45]))
+    assert info.value.reason == "no_stable_order" and info.value.blocks
+
+
+def test_out_of_reach_is_reported():
+    far = Structure([block(0, "cube_l", 0.0, -0.9, 0.0)])
+    with pytest.raises(BuildabilityError) as info:
+        Planner(load_scenario(), LIB).plan(far)
+    assert info.value.reason == "out_of_reach" and info.value.blocks == [0]
+    assert "out of reach" in str(info.value)
+
+
+def test_plan_key_poses_reach_their_targets():
+    plan = bridge_plan()
+    assert plan.order[-1] == 2
+    from stackitup_drake.robot.planning_scene import build_planning_scene
+
+    scene = build_planning_scene(load_scenario(), [])
+    for bp in plan.blocks:
+        assert set(bp.poses) == {"pre_grasp", "grasp", "lift", "pre_place", "place", "release", "retreat"}
+        for name, X in bp.poses.items():
+            scene.set_q(bp.q[name])
+            X_actual = scene.plant.CalcRelativeTransform(scene.plant_context, scene.plant.world_frame(), scene.tcp)
+            np.testing.assert_allclose(X_actual.translation(), X.translation(), atol=5e-4)
+            assert X_actual.rotation().InvertAndCompose(X.rotation()).ToAngleAxis().angle() < 5e-3
+            q = bp.q[name][:7]
+            assert np.all(q >= fr3.FR3_POSITION_LOWER - 1e-6) and np.all(q <= fr3.FR3_POSITION_UPPER + 1e-6)
+        # The goal pose is where the block rests in the structure; the TCP grasps it from above.
+        np.testing.assert_allclose(bp.poses["place"].translation()[:2], bp.goal[:2], atol=1e-9)
+        assert bp.poses["pre_place"].translation()[2] > bp.poses["place"].translation()[2]
+
+
+def test_trajectories_are_continuous_and_within_limits():
+    plan = bridge_plan()
+    segments = [s for bp in plan.blocks for s in bp.segments] + [plan.home]
+    for bp in plan.blocks:
+        names = [s.name for s in bp.segments]
+        assert names == ["transit", "approach", "lift", "transport", "descent", "retreat"]
+        # Each segment ends where the next key pose is.
+        np.testing.assert_allclose(bp.segments[1].trajectory.value(bp.segments[1].trajectory.end_time()).ravel()[:7],
+                                   bp.q["grasp"][:7], atol=1e-6)
+    for seg in segments:
+        v, a = check_limits(seg.trajectory)
+        assert v <= 1.0 + 1e-6 and a <= 1.0 + 1e-6, seg.name
+        traj = seg.trajectory
+        np.testing.assert_allclose(traj.EvalDerivative(traj.start_time(), 1).ravel()[:7], 0.0, atol=1e-6)
+        np.testing.assert_allclose(traj.EvalDerivative(traj.end_time(), 1).ravel()[:7], 0.0, atol=1e-6)
