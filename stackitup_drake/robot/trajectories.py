@@ -42,6 +42,7 @@ _SOLVER = SnoptSolver()
 # A failing solve otherwise runs for tens of seconds before it gives up; successful ones need < 100.
 _SNOPT_OPTIONS = SolverOptions()
 _SNOPT_OPTIONS.SetOption(SnoptSolver.id(), "Major iterations limit", 300)
+_SNOPT_OPTIONS.SetOption(SnoptSolver.id(), "Time limit", 3.0)  # s of CPU per solve
 
 
 @dataclass(frozen=True)
