@@ -32,7 +32,7 @@ def test_parse_with_no_arguments_reads_the_shipped_example(tmp_path):
     assert any(r["type"] == "two-pillar-single-top-bridge" for r in graph["relations"])
     assert (out / "graph.svg").read_text().lstrip().startswith("<?xml")
     assert cv2.imread(str(out / "detections.png")) is not None
-    assert "4 blocks" in proc.stdout
+    assert f"{len(example['boxes_m'])} blocks" in proc.stdout
 
 
 @pytest.mark.skipif(not DEV.exists(), reason="development sketches not available")

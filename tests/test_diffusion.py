@@ -66,7 +66,7 @@ def test_grounding_a_sketch_graph_with_freshly_trained_models(tmp_path):
     from stackitup_drake.grounding.ground import ground_graph
 
     lib = BlockLibrary.default()
-    parsed = api.parse()  # the shipped example: a two-pillar bridge with a cube on top
+    parsed = api.parse()  # the shipped example: a bridge with a cube on top, and a tower with a bar
     needed = sorted({r.type for r in parsed.graph.relations})
     with pytest.raises(StackitupError, match="no trained diffusion model"):
         ground_graph(parsed.graph, lib, RelationModels(tmp_path / "empty"))
@@ -76,5 +76,5 @@ def test_grounding_a_sketch_graph_with_freshly_trained_models(tmp_path):
         train_relation(rel, tmp_path / "data", tmp_path / "w", tmp_path / "work", cfg, progress=False)
     result = ground_graph(parsed.graph, lib, RelationModels(tmp_path / "w"), candidates=2, levels=5)
     lo, hi = result.structure.lo_hi()
-    assert len(result.structure) == 4 and np.all(lo[:, 2] >= -1e-9)
+    assert len(result.structure) == len(parsed.sketch.boxes) and np.all(lo[:, 2] >= -1e-9)
     assert len(result.candidates) == 2 and 0.0 <= result.satisfaction <= 1.0
