@@ -75,6 +75,7 @@ class _Problem:
         self.rows = _Rows()
         self.extra = 0  # extra variables (row spacings), after the 3N centroids
         self.com_weight = SLACK_WEIGHT
+        self.hidden_rows: set[int] = set()
 
     def c(self, i: int, a: int) -> _Expr:
         return _Expr({3 * i + a: 1.0})
@@ -140,13 +141,15 @@ class _Problem:
         self.eq(options[key][0])
 
     def com_over(self, i: int, supports: list[int]) -> None:
-        """i's centre over the supports' extent (the extreme supports of the sample), with a margin."""
+        """i's centre over the supports' extent (the extreme supports of the sample), with a margin; at the
+        full weight when a support is hidden (free to move, and there to hold i)."""
+        weight = SLACK_WEIGHT if any(j in self.hidden_rows for j in supports) else self.com_weight
         for a in (X, Y):
             left = min(supports, key=lambda j: self.p[j, a] - self.s[j, a] / 2)
             right = max(supports, key=lambda j: self.p[j, a] + self.s[j, a] / 2)
             margin = min(COM_MARGIN, 0.3 * min(self.s[left, a], self.s[right, a]))
-            self.ge(self.c(i, a) - self.lo(left, a) - margin, self.com_weight)
-            self.le(self.c(i, a) - self.hi(right, a) + margin, self.com_weight)
+            self.ge(self.c(i, a) - self.lo(left, a) - margin, weight)
+            self.le(self.c(i, a) - self.hi(right, a) + margin, weight)
 
     def sides(self, i: int, j: int) -> tuple[int, int, int]:
         """(axis, first, second): the axis and order along which the sample separates i and j most."""
@@ -296,6 +299,7 @@ def _overlaps_xy(P: _Problem, i: int, j: int) -> bool:
 def refine(
     sample_m: np.ndarray, sizes_m: np.ndarray, relations: list, ids: list[int] | None = None,
     com_weight: float = SLACK_WEIGHT, floating: dict[int, float] | None = None,
+    hidden: set[int] | frozenset = frozenset(),
 ) -> np.ndarray:
     """Nearest positions (N, 3) to ``sample_m`` that satisfy ``relations`` (RelationInstance objects
     over block ids ``ids``, default 0..N-1) and physics as described in the module docstring.
@@ -304,7 +308,8 @@ def refine(
     like a relation, so blocks move to stand; a small weight keeps the relations and the sample's layout
     and leaves an overhang for hidden supports to fix. ``floating`` maps block ids the sketch shows
     resting on nothing to their drawn centre heights: they stay there (not dropped) for hidden supports
-    to fill the gap under them."""
+    to fill the gap under them. A block resting on any of the ``hidden`` block ids (supports the sketch
+    does not show, free to move) always gets the full centre-of-mass weight: that is what they are for."""
     sample = np.asarray(sample_m, dtype=float).copy()
     sizes = np.asarray(sizes_m, dtype=float)
     n = len(sample)
@@ -312,6 +317,7 @@ def refine(
     sample[:, Z] = np.maximum(sample[:, Z], sizes[:, Z] / 2)
     P = _Problem(sample, sizes)
     P.com_weight = com_weight
+    P.hidden_rows = {index[b] for b in hidden if b in index}
     supported: dict[int, list[int]] = {}
     for r in relations:
         args = [index[a] for a in r.args if a != TABLE]

@@ -144,9 +144,10 @@ def ground_graph(
         # relations say otherwise.
         visible = [k for k, b in enumerate(graph.blocks) if b.box_m is not None and not b.hidden]
         samples[:, visible, 1] = 0.0
+    hidden = {b.id for b in graph.blocks if b.hidden}
     best, report = None, []
     for sample in samples:
-        positions = refine(sample, sizes, graph.relations, ids, floating=floating,
+        positions = refine(sample, sizes, graph.relations, ids, floating=floating, hidden=hidden,
                            com_weight=FAITHFUL_COM_WEIGHT if faithful else SLACK_WEIGHT)
         structure = Structure([
             Block(b.id, b.type, sizes[k], positions[k], hidden=b.hidden) for k, b in enumerate(graph.blocks)
