@@ -164,7 +164,7 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     from stackitup_drake.blocks import BlockLibrary
     from stackitup_drake.robot.execute import execute_dir
 
-    library = BlockLibrary.resolve(args.library)
+    library = BlockLibrary.load(args.library) if args.library else None  # else the one structure.json names
     result = execute_dir(args.dir, library, args.scenario, html=not args.no_html, seed=args.seed)
     worst = max(b["position_error_m"] for b in result.blocks)
     worst_angle = max(b["angle_error_deg"] for b in result.blocks)
@@ -297,7 +297,8 @@ def build_parser() -> argparse.ArgumentParser:
         "reason and the blocks. Exit status 1 when the simulated build fails.",
     )
     p.add_argument("dir", type=Path, help="folder with structure.json (from `stackitup build`)")
-    p.add_argument("--library", type=Path, help="block library for masses (default: the shipped toy blocks)")
+    p.add_argument("--library", type=Path,
+                   help="block library (default: the one in structure.json, else the shipped toy blocks)")
     p.add_argument("--scenario", type=Path, help="station scenario YAML (default: models/fr3/build_station.scenario.yaml)")
     p.add_argument("--no-html", action="store_true", help="skip the Meshcat replay (faster)")
     p.add_argument("--seed", type=int, default=0, help="seed of the IK random restarts")

@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.errors import StackitupError
-from stackitup_drake.io import staged_output, write_bytes_atomic, write_json_atomic
+from stackitup_drake.io import read_json, staged_output, write_bytes_atomic, write_json_atomic
 from stackitup_drake.robot.export import plan_to_dict, trajectory_csv
 from stackitup_drake.robot.order import BuildabilityError
 from stackitup_drake.robot.planner import Plan, Planner
@@ -192,12 +192,16 @@ def execute_dir(
     seed: int = 0,
 ) -> ExecutionResult:
     """Plan and simulate the build of DIR/structure.json; write the outputs into DIR atomically. An
-    unbuildable structure raises StackitupError with the reason and the blocks concerned."""
+    unbuildable structure raises StackitupError with the reason and the blocks concerned. The library
+    defaults to the one structure.json names (as `stackitup build` writes it), else the shipped one."""
     directory = Path(directory)
     path = directory / "structure.json"
     if not path.is_file():
         raise StackitupError(f"{path}: no such file (run `stackitup build` first, or write one)")
-    library = library or BlockLibrary.default()
+    if library is None:
+        doc = read_json(path, StackitupError)
+        embedded = doc.get("library") if isinstance(doc, dict) else None
+        library = BlockLibrary.from_dict(embedded, source=f"{path}: library") if embedded else BlockLibrary.default()
     structure = Structure.load(path, library)
     scenario = load_scenario(scenario_path)
     planner = Planner(scenario, library, seed=seed)
