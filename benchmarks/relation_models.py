@@ -27,12 +27,13 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=500, help="held-out examples per relation")
     ap.add_argument("--levels", type=int, default=100, help="sampling steps")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--relations", nargs="+", metavar="RELATION", help="only these (default: all 34)")
     args = ap.parse_args()
     torch.set_num_threads(2)
     models = RelationModels(args.weights)
     rates = {}
     print(f"{'relation':<36}{'model':>12}{'held-out satisfied':>20}{'seconds':>9}")
-    for rel in ALL_RELATIONS:
+    for rel in args.relations or ALL_RELATIONS:
         if rel not in models:
             print(f"{rel:<36}{'(no weights)':>12}")
             continue

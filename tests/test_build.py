@@ -207,3 +207,29 @@ def test_build_bad_input_is_one_line_and_writes_nothing(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "error" in proc.stderr
     assert not (out / "structure.json").exists()
+
+
+def test_evaluate_prints_the_papers_table(tmp_path):
+    import shutil
+
+    entries = [_manifest_entry("loose_lintel"), _manifest_entry("stack2")]
+    folder = tmp_path / "sketches" / "dev"
+    folder.mkdir(parents=True)
+    for e in entries:
+        shutil.copy(DEV / e["file"], folder / e["file"])
+    (folder / "manifest.json").write_text(json.dumps(entries))
+    shutil.copy(SKETCHES / "library.json", tmp_path / "sketches" / "library.json")
+    proc = _run("evaluate", str(folder), "--out", str(tmp_path / "eval"))
+    assert proc.returncode == 0, proc.stderr
+    assert "stackitup" in proc.stdout and "ablation" in proc.stdout and "resemblance" in proc.stdout
+    report = json.loads((tmp_path / "eval" / "evaluation.json").read_text())
+    cases = {(c["case"], c["method"]): c for c in report["cases"]}
+    assert len(cases) == 4
+    lintel = cases[("loose_lintel", "stackitup")]
+    assert lintel["hidden_needed"] and lintel["hidden_blocks"] >= 1 and lintel["stability"] == 1.0
+    assert lintel["resemblance"] >= 0.5
+    assert cases[("loose_lintel", "ablation (no hidden supports)")]["hidden_blocks"] == 0
+    assert (tmp_path / "eval" / "stackitup" / Path(entries[0]["file"]).stem / "structure.json").is_file()
+    # a folder without a manifest is a one-line error
+    proc = _run("evaluate", str(tmp_path))
+    assert proc.returncode == 2 and "manifest.json" in proc.stderr
