@@ -1,0 +1,226 @@
+"""The whole pipeline as one Drake Diagram, and its run by a Simulator.
+
+    pipeline = build_pipeline("my_sketch.png")            # the Diagram of LeafSystems
+    result = pipeline.run()                               # Simulator: sketch -> built structure
+    result.write("out/my_sketch")                         # what `stackitup build` and `execute` write
+
+Systems (named as in the diagram) and their ports::
+
+    sketch_file            ConstantValueSource               -> sketch_path
+    sketch_to_graph        sketch_path                       -> sketch, graph
+    diffusion_grounding    request                           -> grounding, structure
+    stability_evaluator    structure                         -> verdict
+    hidden_support_update  graph0, grounding, verdict        -> request, iterations, run, done   (state: G_t)
+    structure_finisher     sketch_path, sketch, graph0, run  -> build, structure                 (state)
+    assembly_planner       structure                         -> assembly, order                  (state)
+    motion_planner         assembly                          -> plan, timeline                   (state)
+    fr3_station            plan                              -> execution, success               (state)
+
+Exported outputs: iterations, build, order, plan, execution (the last three with the robot only).
+
+Time is pipeline time: the hidden-support update runs every STAGE_PERIOD (1 s) - one forward-backward
+iteration per second - and each later stage latches its result one period after its input appears. A
+monitor ends the run when the last stage is done.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, LeafSystem
+from pydrake.systems.primitives import ConstantValueSource
+
+from stackitup_drake.blocks import BlockLibrary
+from stackitup_drake.build.loop import MAX_ITERATIONS, Iteration
+from stackitup_drake.build.pipeline import DEFAULT_CANDIDATES, BuildResult
+from stackitup_drake.diffusion.sampler import RelationModels
+from stackitup_drake.errors import StackitupError
+from stackitup_drake.systems.design import (
+    STAGE_PERIOD,
+    DiffusionGrounding,
+    HiddenSupportUpdate,
+    SketchToGraph,
+    StabilityEvaluator,
+    StructureFinisher,
+)
+
+MAX_PIPELINE_TIME = 60.0  # s of pipeline time: far more than the stages ever need
+
+
+@dataclass
+class PipelineOptions:
+    """The settings of `stackitup build` and `stackitup execute`."""
+
+    seed: int = 0
+    candidates: int = DEFAULT_CANDIDATES
+    max_iterations: int = MAX_ITERATIONS
+    hidden_supports: bool = True
+    robot: bool = True  # plan and simulate the FR3 build; False stops at the structure
+    scenario: str | Path | None = None  # station scenario YAML (default: models/fr3/build_station.scenario.yaml)
+    robot_seed: int = 0  # the IK random restarts' seed (`stackitup execute --seed`)
+    weights: str | Path | None = None  # trained relation models (default: the package's)
+
+
+@dataclass
+class PipelineResult:
+    build: BuildResult
+    execution: object | None = None  # robot.execute.ExecutionResult
+    plan: object | None = None  # robot.planner.Plan
+    timeline: object | None = None  # robot.timeline.Timeline
+    meshcat: Meshcat | None = None
+    pipeline_time: float = 0.0  # s of simulated pipeline time
+    seconds: float = 0.0  # wall clock
+
+    def write(self, out_dir: str | Path, replay: bool = True, scenario=None) -> list[Path]:
+        """Write what `stackitup build` writes, and with the robot what `stackitup execute` adds
+        (execution.json, plan.json, plan_trajectory.csv, replay.html), into ``out_dir`` atomically."""
+        from stackitup_drake.io import staged_output, write_bytes_atomic, write_json_atomic
+        from stackitup_drake.robot.export import plan_to_dict, trajectory_csv
+        from stackitup_drake.robot.scenario import load_scenario
+
+        out_dir = Path(out_dir)
+        written = self.build.write(out_dir, replay=replay)
+        if self.execution is None:
+            return written
+        scenario = scenario if scenario is not None else load_scenario(None)
+        with staged_output(out_dir) as stage:
+            write_json_atomic(stage / "execution.json", self.execution.to_dict())
+            write_json_atomic(stage / "plan.json", plan_to_dict(self.plan, scenario, self.timeline))
+            write_bytes_atomic(stage / "plan_trajectory.csv", trajectory_csv(self.timeline).encode("utf-8"))
+            if replay and self.meshcat is not None:
+                write_bytes_atomic(stage / "replay.html", self.meshcat.StaticHtml().encode("utf-8"))
+            names = sorted(p.name for p in stage.iterdir())
+        return sorted(set(written) | {out_dir / n for n in names})
+
+
+@dataclass
+class Pipeline:
+    diagram: Diagram
+    systems: dict[str, LeafSystem]
+    options: PipelineOptions
+    scenario: object | None = None  # robot.scenario.Scenario
+    meshcat: Meshcat | None = None
+    last_stage: str = "fr3_station"
+    _done: Callable | None = field(default=None, repr=False)
+
+    def port(self, name: str):
+        return self.diagram.GetOutputPort(name)
+
+    def create_simulator(self) -> Simulator:
+        """A Simulator of the diagram whose monitor stops it when the last stage is done."""
+        simulator = Simulator(self.diagram)
+        last = self.systems[self.last_stage]
+
+        def monitor(root_context) -> EventStatus:
+            if last.result(last.GetMyContextFromRoot(root_context)) is not None:
+                return EventStatus.ReachedTermination(last, "the pipeline is done")
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(monitor)
+        return simulator
+
+    def run(self, simulator: Simulator | None = None) -> PipelineResult:
+        """Run the Simulator from the sketch to the built structure (or to the structure without robot)."""
+        start = time.perf_counter()
+        simulator = simulator or self.create_simulator()
+        if self.meshcat is not None:
+            self.meshcat.Delete()
+        simulator.AdvanceTo(MAX_PIPELINE_TIME)
+        context = simulator.get_context()
+        build = self.port("build").Eval(context)
+        if build is None:
+            raise StackitupError(f"the pipeline did not finish within {MAX_PIPELINE_TIME:.0f} s of pipeline time")
+        result = PipelineResult(build, meshcat=self.meshcat, pipeline_time=context.get_time())
+        if self.options.robot:
+            result.execution = self.port("execution").Eval(context)
+            result.plan = self.port("plan").Eval(context)
+            result.timeline = self.systems["motion_planner"].result(
+                self.systems["motion_planner"].GetMyContextFromRoot(context))[1]
+        result.seconds = time.perf_counter() - start
+        return result
+
+
+def build_pipeline(
+    sketch: str | Path | None = None,
+    library: BlockLibrary | None = None,
+    options: PipelineOptions | None = None,
+    *,
+    models: RelationModels | None = None,
+    meshcat: Meshcat | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Pipeline:
+    """The Diagram from ``sketch`` (default: the shipped example) to the FR3 building its structure."""
+    from stackitup_drake.api import example_sketch_path
+
+    options = options or PipelineOptions()
+    library = library or BlockLibrary.default()
+    path = example_sketch_path() if sketch is None else Path(sketch)
+    models = models or RelationModels(options.weights)
+    say = progress or (lambda _msg: None)
+
+    def on_iteration(step: Iteration) -> None:
+        verdict = "stands" if step.stable else f"blocks {step.falling} fall ({step.judge} judge)"
+        added = "; ".join(
+            f"hidden {a['kind']} ({', '.join(b['type'] for b in a['blocks'])}) for block {a['for_block']}"
+            for a in step.added
+        )
+        say(f"iteration {step.index}: {len(step.structure)} blocks, {verdict}"
+            + (f"; adding {added}" if added else "") + f" ({step.seconds:.1f} s)")
+
+    builder = DiagramBuilder()
+    add = builder.AddNamedSystem
+    source = add("sketch_file", ConstantValueSource(AbstractValue.Make(str(path))))
+    to_graph = add("sketch_to_graph", SketchToGraph(library))
+    grounding = add("diffusion_grounding", DiffusionGrounding(library, models, options.candidates))
+    judge = add("stability_evaluator", StabilityEvaluator(library))
+    update = add("hidden_support_update", HiddenSupportUpdate(
+        library, models.available(), seed=options.seed, max_iterations=options.max_iterations,
+        hidden_supports=options.hidden_supports, progress=on_iteration))
+    finisher = add("structure_finisher", StructureFinisher(
+        library, seed=options.seed, hidden_supports=options.hidden_supports, progress=say))
+    connect = builder.Connect
+    connect(source.get_output_port(), to_graph.GetInputPort("sketch_path"))
+    connect(to_graph.GetOutputPort("graph"), update.GetInputPort("graph0"))
+    connect(update.GetOutputPort("request"), grounding.GetInputPort("request"))
+    connect(grounding.GetOutputPort("structure"), judge.GetInputPort("structure"))
+    connect(grounding.GetOutputPort("grounding"), update.GetInputPort("grounding"))
+    connect(judge.GetOutputPort("verdict"), update.GetInputPort("verdict"))
+    connect(source.get_output_port(), finisher.GetInputPort("sketch_path"))
+    connect(to_graph.GetOutputPort("sketch"), finisher.GetInputPort("sketch"))
+    connect(to_graph.GetOutputPort("graph"), finisher.GetInputPort("graph0"))
+    connect(update.GetOutputPort("run"), finisher.GetInputPort("run"))
+    builder.ExportOutput(update.GetOutputPort("iterations"), "iterations")
+    builder.ExportOutput(finisher.GetOutputPort("build"), "build")
+    systems = {s.get_name(): s for s in (to_graph, grounding, judge, update, finisher)}
+
+    scenario = None
+    if options.robot:
+        from stackitup_drake.robot.scenario import load_scenario
+        from stackitup_drake.systems.robot import AssemblyPlanner, FR3Station, MotionPlanner
+
+        scenario = load_scenario(options.scenario)
+        assembly = add("assembly_planner", AssemblyPlanner(scenario, library, options.robot_seed))
+        motion = add("motion_planner", MotionPlanner(scenario, library, options.robot_seed, progress=say))
+        station = add("fr3_station", FR3Station(scenario, library, meshcat))
+        connect(finisher.GetOutputPort("structure"), assembly.GetInputPort("structure"))
+        connect(assembly.GetOutputPort("assembly"), motion.GetInputPort("assembly"))
+        connect(motion.GetOutputPort("plan"), station.GetInputPort("plan"))
+        builder.ExportOutput(assembly.GetOutputPort("order"), "order")
+        builder.ExportOutput(motion.GetOutputPort("plan"), "plan")
+        builder.ExportOutput(station.GetOutputPort("execution"), "execution")
+        systems.update({s.get_name(): s for s in (assembly, motion, station)})
+
+    diagram = builder.Build()
+    diagram.set_name("stackitup_pipeline" if options.robot else "stackitup_design")
+    return Pipeline(diagram, systems, options, scenario, meshcat,
+                    "fr3_station" if options.robot else "structure_finisher")
+
+
+
+__all__ = ["STAGE_PERIOD", "Pipeline", "PipelineOptions", "PipelineResult", "build_pipeline"]
