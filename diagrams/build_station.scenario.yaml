@@ -1,0 +1,1 @@
+../models/fr3/build_station.scenario.yaml

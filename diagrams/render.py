@@ -1,0 +1,13 @@
+#!/usr/bin/env python3
+"""Render every Drake diagram of the project to diagrams/*.svg (and the Graphviz sources *.dot).
+
+    python diagrams/render.py            # re-render; commit the result
+    python diagrams/render.py --check    # exit 1 if a committed picture is out of date (the test does this)
+"""
+
+import sys
+
+from stackitup_drake.systems.render import main
+
+if __name__ == "__main__":
+    sys.exit(main())
