@@ -178,6 +178,49 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     return 0 if result.success else 1
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from pydrake.geometry import Meshcat
+
+    from stackitup_drake.blocks import BlockLibrary
+    from stackitup_drake.diffusion.sampler import RelationModels
+    from stackitup_drake.systems import PipelineOptions, build_pipeline
+
+    library = BlockLibrary.resolve(args.library)
+    options = PipelineOptions(
+        seed=args.seed, candidates=args.candidates, max_iterations=args.max_iterations,
+        hidden_supports=not args.no_hidden_supports, robot=not args.no_robot, scenario=args.scenario,
+        robot_seed=args.robot_seed, weights=args.weights,
+    )
+    say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    meshcat = Meshcat() if options.robot and not args.no_replay else None
+    pipeline = build_pipeline(args.sketch, library, options, models=RelationModels(args.weights), meshcat=meshcat,
+                              progress=say)
+    result = pipeline.run()
+    written = result.write(args.out, replay=not args.no_replay, scenario=pipeline.scenario)
+    build = result.build
+    state = "stable" if build.sim.stable else "NOT stable"
+    print(f"{len(build.structure)} blocks ({build.hidden_count} hidden): {state}, stability "
+          f"{build.sim.stability:.0%} (Drake simulation); {build.run.stop_reason}")
+    ok = True
+    if result.execution is not None:
+        ex = result.execution
+        ok = ex.success
+        worst = max(b["position_error_m"] for b in ex.blocks)
+        print(f"{'built' if ex.success else 'FAILED to build'} {len(ex.blocks)} blocks in order {result.plan.order}: "
+              f"worst error {worst * 1000:.1f} mm; standing {ex.final_stability:.0%}; {len(ex.collisions)} "
+              f"robot-block contacts; {ex.sim_time_s:.1f} robot sim s")
+    print(f"diagram {pipeline.diagram.get_name()}: {result.pipeline_time:.0f} s of pipeline time in "
+          f"{result.seconds:.1f} s")
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0 if ok else 1
+
+
+def _cmd_diagrams(args: argparse.Namespace) -> int:
+    from stackitup_drake.systems.render import main as render_main
+
+    return render_main((["--out", str(args.out)] if args.out else []) + (["--check"] if args.check else []))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stackitup",
@@ -303,6 +346,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-html", action="store_true", help="skip the Meshcat replay (faster)")
     p.add_argument("--seed", type=int, default=0, help="seed of the IK random restarts")
     p.set_defaults(func=_cmd_execute)
+
+    p = sub.add_parser(
+        "simulate",
+        help="the whole pipeline as one Drake Diagram run by a Simulator: sketch -> structure -> FR3 building it",
+        description="Build the Diagram of LeafSystems (sketch to graph, diffusion grounding, stability judge, "
+        "hidden-support update, assembly planner, IK and trajectory optimisation, FR3 station; see diagrams/"
+        "pipeline.svg) and run it with a Simulator from the sketch to the built structure. Writes what `build` "
+        "and `execute` write. Exit status 1 when the simulated robot build fails.",
+    )
+    p.add_argument("sketch", nargs="?", type=Path, help="raster or vector sketch (default: the shipped example)")
+    p.add_argument("--library", type=Path, help="block library JSON (default: the shipped toy blocks)")
+    p.add_argument("--out", type=Path, default=Path("out/simulate"), help="output folder (default: out/simulate)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the grounding")
+    p.add_argument("--candidates", type=int, default=16, help="candidate structures sampled at once (K)")
+    p.add_argument("--max-iterations", type=int, default=4, help="forward-backward iterations at most")
+    p.add_argument("--no-hidden-supports", action="store_true",
+                   help="the ablation: re-ground only, never add hidden blocks")
+    p.add_argument("--no-robot", action="store_true", help="stop at the structure (what `build` writes)")
+    p.add_argument("--no-replay", action="store_true", help="skip the Meshcat HTML replays (faster)")
+    p.add_argument("--scenario", type=Path, help="station scenario YAML (default: models/fr3/build_station.scenario.yaml)")
+    p.add_argument("--robot-seed", type=int, default=0, help="seed of the IK random restarts")
+    p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser(
+        "diagrams",
+        help="render every Drake diagram to SVG (diagrams/*.svg), or --check that they are current",
+        description="Render the pipeline, design, stability-scene and FR3-station Diagrams with "
+        "GetGraphvizString and pydot into diagrams/NAME.dot and NAME.svg.",
+    )
+    p.add_argument("--out", type=Path, help="folder (default: the repository's diagrams/)")
+    p.add_argument("--check", action="store_true", help="exit 1 if a picture is out of date")
+    p.set_defaults(func=_cmd_diagrams)
     return parser
 
 
