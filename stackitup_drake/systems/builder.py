@@ -18,9 +18,9 @@ Systems (named as in the diagram) and their ports::
 
 Exported outputs: iterations, build, order, plan, execution (the last three with the robot only).
 
-Time is pipeline time: the hidden-support update runs every STAGE_PERIOD (1 s) - one forward-backward
-iteration per second - and each later stage latches its result one period after its input appears. A
-monitor ends the run when the last stage is done.
+Time is pipeline time: the hidden-support update runs every STAGE_PERIOD (1 s, at t = 0.5, 1.5, ...) -
+one forward-backward iteration per second, so ``AdvanceTo(k)`` has made k iterations - and each later stage
+latches its result one period after its input appears. A monitor ends the run when the last stage is done.
 """
 
 from __future__ import annotations

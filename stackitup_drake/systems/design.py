@@ -45,6 +45,7 @@ from stackitup_drake.stability.lp import lp_stability
 from stackitup_drake.stability.sim import SimResult, rest_positions, simulate
 
 STAGE_PERIOD = 1.0  # s of pipeline time per forward-backward iteration and per later stage
+STAGE_OFFSET = 0.5  # s: the k-th update happens at k + 0.5, so AdvanceTo(k) has made k of them
 
 
 # --- the values on the ports -------------------------------------------------------------------------
@@ -218,7 +219,7 @@ class HiddenSupportUpdate(LeafSystem):
                                        lambda c, o: o.set_value(self.loop(c).run is not None),
                                        prerequisites_of_calc=from_state)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(STAGE_PERIOD, STAGE_PERIOD, self._step)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(STAGE_PERIOD, STAGE_OFFSET, self._step)
 
     def loop(self, context) -> LoopState:
         return context.get_abstract_state(self._state).get_value()
@@ -312,7 +313,7 @@ class StructureFinisher(LeafSystem):
             "structure", _abstract(),
             lambda c, o: o.set_value(None if self.result(c) is None else recorded(self.result(c).structure)),
             prerequisites_of_calc=from_state)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(STAGE_PERIOD, STAGE_PERIOD, self._latch)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(STAGE_PERIOD, STAGE_OFFSET, self._latch)
 
     def result(self, context) -> BuildResult | None:
         return context.get_abstract_state(self._state).get_value()

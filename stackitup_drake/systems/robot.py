@@ -38,7 +38,7 @@ from stackitup_drake.robot.timeline import Timeline, build_timeline
 from stackitup_drake.stability.geometry import TABLE, support_contacts, validate_structure
 from stackitup_drake.stability.lp import lp_stability
 from stackitup_drake.stability.sim import rest_positions
-from stackitup_drake.systems.design import STAGE_PERIOD
+from stackitup_drake.systems.design import STAGE_OFFSET, STAGE_PERIOD
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ class _Latch(LeafSystem):
         self._input = self.DeclareAbstractInputPort(input_name, AbstractValue.Make(None))
         self._state = self.DeclareAbstractState(AbstractValue.Make(None))
         self._from_state = {self.abstract_state_ticket(self._state)}
-        self.DeclarePeriodicUnrestrictedUpdateEvent(STAGE_PERIOD, STAGE_PERIOD, self._latch)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(STAGE_PERIOD, STAGE_OFFSET, self._latch)
 
     def _output(self, name: str, get=lambda value: value) -> None:
         self.DeclareAbstractOutputPort(

@@ -1,0 +1,36 @@
+"""diagrams/*.svg are current: re-render every Drake diagram and compare with the committed pictures."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from stackitup_drake.systems import render
+
+
+def test_committed_diagrams_are_current():
+    problems = render.stale(render.DIAGRAMS_DIR)
+    assert not problems, "run `python diagrams/render.py` and commit diagrams/:\n" + "\n".join(problems)
+
+
+def test_sources_are_deterministic():
+    first = render.sources()
+    assert first == render.sources()  # fresh systems get fresh ids: the normalisation hides them
+    assert set(first) == {"pipeline", "design", "stability_scene", "fr3_station"}
+    for name in ("sketch_to_graph", "diffusion_grounding", "stability_evaluator", "hidden_support_update",
+                 "assembly_planner", "motion_planner", "fr3_station"):
+        assert f"name={name}" in first["pipeline"], name
+    assert "name=fr3_station" not in first["design"]
+    assert "MultibodyPlant" in first["fr3_station"] and "inverse_dynamics_feedforward" in first["fr3_station"]
+
+
+@pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz is not installed")
+def test_render_writes_svg_drawn_from_the_source(tmp_path):
+    written = render.render(tmp_path)
+    assert sorted(p.name for p in written if p.suffix == ".svg") == sorted(f"{n}.svg" for n in render.DIAGRAMS)
+    assert render.stale(tmp_path) == []
+    (tmp_path / "pipeline.dot").write_text("digraph { }\n")
+    assert render.stale(tmp_path) == [f"{tmp_path / 'pipeline.dot'}: differs from the diagram the code builds"]
+    svg = (tmp_path / "design.svg").read_text()
+    assert svg.lstrip().startswith("<?xml") and "<svg" in svg
