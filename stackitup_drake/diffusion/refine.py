@@ -300,6 +300,7 @@ def refine(
     sample_m: np.ndarray, sizes_m: np.ndarray, relations: list, ids: list[int] | None = None,
     com_weight: float = SLACK_WEIGHT, floating: dict[int, float] | None = None,
     hidden: set[int] | frozenset = frozenset(),
+    target_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """Nearest positions (N, 3) to ``sample_m`` that satisfy ``relations`` (RelationInstance objects
     over block ids ``ids``, default 0..N-1) and physics as described in the module docstring.
@@ -309,7 +310,9 @@ def refine(
     and leaves an overhang for hidden supports to fix. ``floating`` maps block ids the sketch shows
     resting on nothing to their drawn centre heights: they stay there (not dropped) for hidden supports
     to fill the gap under them. A block resting on any of the ``hidden`` block ids (supports the sketch
-    does not show, free to move) always gets the full centre-of-mass weight: that is what they are for."""
+    does not show, free to move) always gets the full centre-of-mass weight: that is what they are for.
+    ``target_m`` (N, 3), when given, is what the positions are kept near instead of the sample (the
+    sample still makes the discrete choices: sides, order, which edges align)."""
     sample = np.asarray(sample_m, dtype=float).copy()
     sizes = np.asarray(sizes_m, dtype=float)
     n = len(sample)
@@ -359,7 +362,8 @@ def refine(
             if axis == Z and (i in supported.get(j, []) or j in supported.get(i, [])):
                 continue  # a support contact: already an equality
             P.ge(P.gap(first, second, axis), soft=axis == Z)
-    solution = _solve(P, sample)
+    target = sample if target_m is None else np.asarray(target_m, dtype=float)
+    solution = _solve(P, target)
     return _settle(solution, sizes, keep=set(hover))
 
 

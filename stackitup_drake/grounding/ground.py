@@ -145,10 +145,17 @@ def ground_graph(
         visible = [k for k, b in enumerate(graph.blocks) if b.box_m is not None and not b.hidden]
         samples[:, visible, 1] = 0.0
     hidden = {b.id for b in graph.blocks if b.hidden}
+    drawn_x = {k: (b.box_m[0] + b.box_m[2]) / 2 for k, b in enumerate(graph.blocks)
+               if faithful and b.box_m is not None and not b.hidden}
     best, report = None, []
     for sample in samples:
+        target = None
+        if drawn_x:  # faithful: keep the drawn blocks where the sketch has them (x; z follows supports)
+            target = sample.copy()
+            for k, x in drawn_x.items():
+                target[k, 0] = x
         positions = refine(sample, sizes, graph.relations, ids, floating=floating, hidden=hidden,
-                           com_weight=FAITHFUL_COM_WEIGHT if faithful else SLACK_WEIGHT)
+                           com_weight=FAITHFUL_COM_WEIGHT if faithful else SLACK_WEIGHT, target_m=target)
         structure = Structure([
             Block(b.id, b.type, sizes[k], positions[k], hidden=b.hidden) for k, b in enumerate(graph.blocks)
         ])
