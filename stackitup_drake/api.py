@@ -65,3 +65,13 @@ def parse(sketch: str | Path | None = None, library: str | Path | BlockLibrary |
     path = example_sketch_path() if sketch is None else Path(sketch)
     read = read_sketch(path, lib)
     return ParseResult(read, graph_from_sketch(read, lib), lib, path)
+
+
+def build(sketch: str | Path | None = None, library: str | Path | BlockLibrary | None = None, **kwargs):
+    """Sketch -> stable 3D structure with hidden supports (what ``stackitup build`` does); returns a
+    :class:`stackitup_drake.build.pipeline.BuildResult` (``.structure``, ``.sim``, ``.run.iterations``,
+    ``.write(dir)``). Keyword arguments: seed, hidden_supports, candidates, max_iterations, progress."""
+    from stackitup_drake.build.pipeline import build_from_sketch
+
+    lib = library if isinstance(library, BlockLibrary) else BlockLibrary.resolve(library)
+    return build_from_sketch(sketch, lib, **kwargs)
