@@ -157,3 +157,16 @@ def test_cli_simulate_bad_sketch_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.strip().count("\n") == 0 and err.startswith("stackitup simulate: error:")
     assert not (tmp_path / "o" / "structure.json").exists()
+
+
+def test_snapshot_camera_looks_at_the_build_site_and_strip_captions():
+    from stackitup_drake.systems.snapshots import EYE, TARGET, camera_pose, strip
+
+    X = camera_pose()
+    forward = X.rotation().matrix()[:, 2]
+    direction = np.subtract(TARGET, EYE) / np.linalg.norm(np.subtract(TARGET, EYE))
+    np.testing.assert_allclose(forward, direction, atol=1e-12)
+    assert X.rotation().matrix()[2, 1] < 0  # image rows go down: world z up
+    tiles = [(f"block {k}", np.zeros((30, 40, 3), np.uint8)) for k in range(5)]
+    out = strip(tiles, columns=4)
+    assert out.shape == (60, 160, 3) and out[:30, :40].any()
