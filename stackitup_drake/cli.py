@@ -196,7 +196,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     pipeline = build_pipeline(args.sketch, library, options, models=RelationModels(args.weights), meshcat=meshcat,
                               progress=say)
     result = pipeline.run()
-    written = result.write(args.out, replay=not args.no_replay, scenario=pipeline.scenario)
+    written = result.write(args.out, replay=not args.no_replay)
     build = result.build
     state = "stable" if build.sim.stable else "NOT stable"
     print(f"{len(build.structure)} blocks ({build.hidden_count} hidden): {state}, stability "

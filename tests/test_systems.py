@@ -109,6 +109,15 @@ def test_simulator_steps_the_hidden_support_loop_and_matches_build(tmp_path, lib
     assert doc["stable"] is True and any(b["hidden"] for b in doc["blocks"])
 
 
+
+def test_ablation_without_hidden_supports_matches_build(library):
+    options = PipelineOptions(candidates=2, max_iterations=2, hidden_supports=False, robot=False)
+    result = build_pipeline(LINTEL, library, options).run()
+    assert not any(b.hidden for b in result.build.structure.blocks)
+    reference = build_from_sketch(LINTEL, library, candidates=2, max_iterations=2, hidden_supports=False)
+    assert result.build.to_json() == reference.to_json()
+    assert _without_seconds(result.build.log()) == _without_seconds(reference.log())
+
 def test_robot_stages_plan_as_the_planner_and_build_one_block():
     lib = BlockLibrary.default()
     size = lib["cube_l"].size

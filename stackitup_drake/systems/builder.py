@@ -74,10 +74,11 @@ class PipelineResult:
     plan: object | None = None  # robot.planner.Plan
     timeline: object | None = None  # robot.timeline.Timeline
     meshcat: Meshcat | None = None
+    scenario: object | None = None  # robot.scenario.Scenario the station used
     pipeline_time: float = 0.0  # s of simulated pipeline time
     seconds: float = 0.0  # wall clock
 
-    def write(self, out_dir: str | Path, replay: bool = True, scenario=None) -> list[Path]:
+    def write(self, out_dir: str | Path, replay: bool = True) -> list[Path]:
         """Write what `stackitup build` writes, and with the robot what `stackitup execute` adds
         (execution.json, plan.json, plan_trajectory.csv, replay.html), into ``out_dir`` atomically."""
         from stackitup_drake.io import staged_output, write_bytes_atomic, write_json_atomic
@@ -88,7 +89,7 @@ class PipelineResult:
         written = self.build.write(out_dir, replay=replay)
         if self.execution is None:
             return written
-        scenario = scenario if scenario is not None else load_scenario(None)
+        scenario = self.scenario if self.scenario is not None else load_scenario(None)
         with staged_output(out_dir) as stage:
             write_json_atomic(stage / "execution.json", self.execution.to_dict())
             write_json_atomic(stage / "plan.json", plan_to_dict(self.plan, scenario, self.timeline))
@@ -136,7 +137,7 @@ class Pipeline:
         build = self.port("build").Eval(context)
         if build is None:
             raise StackitupError(f"the pipeline did not finish within {MAX_PIPELINE_TIME:.0f} s of pipeline time")
-        result = PipelineResult(build, meshcat=self.meshcat, pipeline_time=context.get_time())
+        result = PipelineResult(build, meshcat=self.meshcat, scenario=self.scenario, pipeline_time=context.get_time())
         if self.options.robot:
             result.execution = self.port("execution").Eval(context)
             result.plan = self.port("plan").Eval(context)
@@ -207,7 +208,7 @@ def build_pipeline(
         scenario = load_scenario(options.scenario)
         assembly = add("assembly_planner", AssemblyPlanner(scenario, library, options.robot_seed))
         motion = add("motion_planner", MotionPlanner(scenario, library, options.robot_seed, progress=say))
-        station = add("fr3_station", FR3Station(scenario, library, meshcat))
+        station = add("fr3_station", FR3Station(scenario, library, meshcat, progress=say))
         connect(finisher.GetOutputPort("structure"), assembly.GetInputPort("structure"))
         connect(assembly.GetOutputPort("assembly"), motion.GetInputPort("assembly"))
         connect(motion.GetOutputPort("plan"), station.GetInputPort("plan"))

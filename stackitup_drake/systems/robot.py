@@ -177,13 +177,18 @@ class FR3Station(_Latch):
     `stackitup execute` judges it. With ``meshcat`` the build is recorded there."""
 
     def __init__(self, scenario: Scenario, library: BlockLibrary | None, meshcat: Meshcat | None = None,
-                 progress: bool = False):
+                 progress=None):
         super().__init__("plan")
-        self._scenario, self._library, self._meshcat, self._bar = scenario, library, meshcat, progress
+        self._scenario, self._library, self._meshcat = scenario, library, meshcat
+        self._say = progress or (lambda _msg: None)
         self._output("execution")
         self._output("success", lambda r: r.success)
 
     def compute(self, plan: Plan) -> ExecutionResult:
+        duration = build_timeline(plan, self._scenario.hand_controller).duration
+        self._say(f"simulating the FR3 building {len(plan.blocks)} blocks ({duration:.1f} s of robot time) ...")
         result, _station = simulate_plan(plan, self._scenario, self._library, meshcat=self._meshcat,
-                                         progress=self._bar)
+                                         progress=False)
+        self._say(f"{'built' if result.success else 'FAILED to build'} in {result.wall_time_s:.1f} s "
+                  f"({result.sim_time_s / max(result.wall_time_s, 1e-9):.2f}x real time)")
         return result
