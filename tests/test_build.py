@@ -190,11 +190,13 @@ def test_build_adds_hidden_support_for_a_sketch_that_cannot_stand(tmp_path, dev_
     assert not any(b["hidden"] for b in json.loads((ablation / "structure.json").read_text())["blocks"])
 
 
-def test_build_default_example_is_reproducible(tmp_path):
+def test_build_is_reproducible(tmp_path):
+    entry = _manifest_entry("stack2")
     runs = []
     for k in range(2):
         out = tmp_path / f"run{k}"
-        proc = _run("build", "--out", str(out), "--seed", "3", "--no-replay")
+        proc = _run("build", str(DEV / entry["file"]), "--library", str(SKETCHES / "library.json"),
+                    "--out", str(out), "--seed", "3", "--no-replay")
         assert proc.returncode == 0, proc.stderr
         runs.append(json.loads((out / "structure.json").read_text()))
     assert runs[0]["blocks"] == runs[1]["blocks"]
