@@ -6,7 +6,8 @@ figures into notebooks/figures/ (a few minutes on 2 CPU cores):
 
 example_sketch.png (the sketch with the blocks the reader found), example_structure.png (front view beside
 the sketch, and the 3D result), example_build.png (the FR3 building it: after each block and at the end),
-example_run.json (the measured figures), and the full outputs of `stackitup simulate` under example/.
+example_run.json (the measured figures); the full outputs of `stackitup simulate` go to out/figures/example
+(not committed: the Meshcat replays are ~9 MB).
 """
 
 from __future__ import annotations
@@ -25,12 +26,15 @@ from stackitup_drake.build.views import beside_sketch, iso_view, write_png
 from stackitup_drake.sketch.reader import detections_image
 from stackitup_drake.systems import PipelineOptions, build_pipeline
 from stackitup_drake.systems.snapshots import build_snapshots, strip
+from stackitup_drake.systems.snapshots import write_png as write_rgb_png
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "figures")
     parser.add_argument("--candidates", type=int, default=16)
+    parser.add_argument("--outputs", type=Path, default=Path("out/figures/example"),
+                        help="where the full `simulate` outputs go (default: out/figures/example)")
     args = parser.parse_args()
     from pydrake.geometry import Meshcat
 
@@ -42,7 +46,7 @@ def main() -> int:
                               progress=print)
     result = pipeline.run()
     wall = time.perf_counter() - started
-    result.write(args.out / "example")
+    result.write(args.outputs)
     build, execution = result.build, result.execution
 
     sketch_img = detections_image(build.sketch, path, library)
@@ -53,10 +57,8 @@ def main() -> int:
     pad = lambda im: np.pad(im, ((0, h - im.shape[0]), (0, 0), (0, 0)), constant_values=255)  # noqa: E731
     write_png(args.out / "example_structure.png", np.concatenate([pad(front), pad(iso)], axis=1))
     snaps = build_snapshots(result.plan, pipeline.scenario, library)
-    keep = snaps[::2] if len(snaps) > 4 else snaps
-    if keep[-1] is not snaps[-1]:
-        keep.append(snaps[-1])
-    write_png(args.out / "example_build.png", strip(keep, columns=4))
+    keep = [snaps[k] for k in sorted(set(np.linspace(0, len(snaps) - 1, 4).round().astype(int)))]
+    write_rgb_png(args.out / "example_build.png", strip(keep, columns=4))
 
     doc = execution.to_dict()
     figures = {

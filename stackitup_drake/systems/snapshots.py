@@ -29,8 +29,8 @@ from stackitup_drake.robot.scenario import Scenario
 from stackitup_drake.robot.station import build_station
 from stackitup_drake.robot.timeline import build_timeline
 
-EYE = (0.62, -0.72, 0.52)  # m: in front of the build site, to the right, above (the viewer looks along +y)
-TARGET = (0.0, 0.15, 0.1)
+EYE = (0.7, -0.85, 0.7)  # m: in front of the build site, to the right, above (the viewer looks along +y)
+TARGET = (0.0, 0.18, 0.2)
 
 
 def camera_pose(eye=EYE, target=TARGET) -> RigidTransform:
@@ -88,6 +88,7 @@ def strip(images: list[tuple[str, np.ndarray]], columns: int = 4) -> np.ndarray:
 
 
 def write_png(path: str | Path, image: np.ndarray) -> None:
+    """Write an RGB image (build.views.write_png takes OpenCV's BGR)."""
     import PIL.Image
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
