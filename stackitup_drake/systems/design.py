@@ -226,7 +226,10 @@ class HiddenSupportUpdate(LeafSystem):
 
     def _initialize(self, context, state) -> EventStatus:
         graph: RelationGraph = self._graph0.Eval(context)
-        request = GroundingRequest(graph, self._seed, True, None, FAITHFUL_INIT_LEVEL if self._hidden else None)
+        if self._max_iterations > 0:
+            request = GroundingRequest(graph, self._seed, True, None, FAITHFUL_INIT_LEVEL if self._hidden else None)
+        else:  # no forward-backward iterations: only the last grounding
+            request = GroundingRequest(graph, self._seed + self._max_iterations, False, None, None, 0, True)
         state.get_mutable_abstract_state(self._state).set_value(LoopState(
             request, list(graph.relations), self._available, max((b.id for b in graph.blocks), default=-1) + 1, [], None,
         ))
