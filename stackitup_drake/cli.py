@@ -7,6 +7,7 @@ interrupted run exits with 130 and leaves no half-written output.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -319,8 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "evaluate",
         help="the paper's table over a folder of sketches with a manifest: resemblance and stability",
-        description="Build every sketch listed in SKETCH_DIR/manifest.json with StackItUp and with the ablation "
-        "without hidden supports; print resemblance (to the manifest's intended boxes) and stability (Drake "
+        description="Build every sketch listed in SKETCH_DIR/manifest.json with StackItUp, with the ablation "
+        "without hidden supports and with the end-to-end diffusion baseline; print resemblance (to the manifest's intended boxes) and stability (Drake "
         "simulation), mean +- std, split by whether hidden supports are needed (the manifest's note).",
     )
     p.add_argument("sketch_dir", type=Path, help="folder with manifest.json and the sketches")
@@ -382,8 +383,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Sampling runs many small batches: one torch thread is as fast on an idle machine and far faster on a busy
+# one (two threads spin against other work). Training keeps torch's default.
+_ONE_TORCH_THREAD = {"ground", "build", "evaluate", "simulate"}
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command in _ONE_TORCH_THREAD and "OMP_NUM_THREADS" not in os.environ:
+        import torch
+
+        torch.set_num_threads(1)
     try:
         return args.func(args)
     except StackitupError as exc:

@@ -223,10 +223,11 @@ def test_evaluate_prints_the_papers_table(tmp_path):
     shutil.copy(SKETCHES / "library.json", tmp_path / "sketches" / "library.json")
     proc = _run("evaluate", str(folder), "--out", str(tmp_path / "eval"))
     assert proc.returncode == 0, proc.stderr
-    assert "stackitup" in proc.stdout and "ablation" in proc.stdout and "resemblance" in proc.stdout
+    for method in ("stackitup", "ablation", "end-to-end diffusion baseline", "resemblance"):
+        assert method in proc.stdout
     report = json.loads((tmp_path / "eval" / "evaluation.json").read_text())
     cases = {(c["case"], c["method"]): c for c in report["cases"]}
-    assert len(cases) == 4
+    assert len(cases) == 6 and all(c["error"] is None for c in cases.values())
     lintel = cases[("loose_lintel", "stackitup")]
     assert lintel["hidden_needed"] and lintel["hidden_blocks"] >= 1 and lintel["stability"] == 1.0
     assert lintel["resemblance"] >= 0.5

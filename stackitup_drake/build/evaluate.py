@@ -1,5 +1,6 @@
 """`stackitup evaluate`: the paper's table (resemblance and stability, mean +- std) over a folder of sketches
-with a manifest, split by whether hidden supports are needed, for StackItUp and its ablation.
+with a manifest, split by whether hidden supports are needed, for StackItUp, its ablation without hidden
+supports, and the end-to-end diffusion baseline (stackitup_drake/baselines).
 
 The manifest is a JSON list of {"file", "case", "boxes_px": [[type, x0, y0, x1, y1], ...], "boxes_m":
 [[type, x0, z0, x1, z1], ...], "note": "hidden" or ""} (see ../shared/sketches/README.md). Resemblance is
@@ -19,6 +20,8 @@ from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
 from stackitup_drake.blocks import BlockLibrary, Structure
+
+E2E = "end-to-end diffusion baseline"
 from stackitup_drake.build.pipeline import BuildResult, build_from_sketch
 from stackitup_drake.errors import SketchError, StackitupError
 from stackitup_drake.io import read_json
@@ -26,7 +29,7 @@ from stackitup_drake.metrics import centred_front_view
 from stackitup_drake.relations import front_view_boxes, front_view_relations
 from stackitup_drake.sketch.model import iou_matrix
 
-METHODS = {"stackitup": True, "ablation (no hidden supports)": False}
+METHODS = {"stackitup": True, "ablation (no hidden supports)": False, E2E: None}
 MATCH_IOU = 0.5
 
 
@@ -78,7 +81,9 @@ def sketch_resemblance(entry: dict, result: BuildResult) -> float:
 
 
 def evaluate(folder: str | Path, library: BlockLibrary, *, seed: int = 0, out: Path | None = None,
-             methods: dict[str, bool] | None = None) -> list[CaseResult]:
+             methods: dict[str, bool | None] | None = None) -> list[CaseResult]:
+    """Build every manifest sketch with each method: True (StackItUp), False (the ablation) or None (the
+    end-to-end baseline)."""
     folder = Path(folder)
     manifest = load_manifest(folder)
     methods = methods or METHODS
@@ -88,7 +93,12 @@ def evaluate(folder: str | Path, library: BlockLibrary, *, seed: int = 0, out: P
         started = time.perf_counter()
         needed = str(entry.get("note", "")).strip().lower() == "hidden"
         try:
-            result = build_from_sketch(folder / entry["file"], library, seed=seed, hidden_supports=hidden)
+            if hidden is None:  # the baseline: one image-conditioned diffusion model, no relation graph
+                from stackitup_drake.baselines import build_e2e
+
+                result = build_e2e(folder / entry["file"], library, seed=seed)
+            else:
+                result = build_from_sketch(folder / entry["file"], library, seed=seed, hidden_supports=hidden)
         except (SketchError, StackitupError) as exc:
             results.append(CaseResult(entry["file"], entry.get("case", ""), needed, name, 0.0, 0.0, 0,
                                       time.perf_counter() - started, str(exc)))
@@ -98,7 +108,7 @@ def evaluate(folder: str | Path, library: BlockLibrary, *, seed: int = 0, out: P
             float(result.sim.stability), result.hidden_count, result.seconds,
         ))
         if out is not None:
-            tag = "stackitup" if hidden else "ablation"
+            tag = {True: "stackitup", False: "ablation", None: "e2e"}[hidden]
             result.write(Path(out) / tag / Path(entry["file"]).stem, replay=False)
     return results
 
@@ -116,7 +126,6 @@ def table(results: list[CaseResult]) -> str:
                 v = np.array([getattr(r, field) for r in rows]) * 100
                 cells.append(f"{v.mean():6.1f} +- {v.std():4.1f}" if len(v) else f"{'-':>14s}")
         lines.append(f"{method:34s} {cells[0]:>14s}{cells[1]:>14s} {cells[2]:>14s}{cells[3]:>14s}")
-    lines.append(f"{'end-to-end diffusion baseline':34s} {'not implemented yet':>28s}")
     counts = {n: sum(1 for r in results if r.hidden_needed == n) // max(1, len({r.method for r in results}))
               for n in (False, True)}
     lines.append(f"({counts[False]} sketches without, {counts[True]} with hidden supports needed)")

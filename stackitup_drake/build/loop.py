@@ -110,7 +110,7 @@ def ground_iteratively(
                      "blocks": [{"id": b.id, "type": b.type} for b in r.blocks]}
                     for r in repairs
                 ]
-                graph = _with_hidden(graph, repaired, available)
+                graph = with_hidden_supports(graph, repaired, available)
                 index = {b.id: b for b in repaired.blocks}
                 init, level = np.array([index[b.id].position for b in graph.blocks]), REGROUND_LEVEL
         step.seconds = time.perf_counter() - started
@@ -148,7 +148,7 @@ def _report(progress, step: Iteration) -> None:
         progress(step)
 
 
-def _with_hidden(graph: RelationGraph, repaired: Structure, available: set[str]) -> RelationGraph:
+def with_hidden_supports(graph: RelationGraph, repaired: Structure, available: set[str]) -> RelationGraph:
     """G_t plus the repaired structure's hidden blocks and every relation that involves one of them."""
     known = {b.id for b in graph.blocks}
     hidden = [b for b in repaired.blocks if b.id not in known]

@@ -33,7 +33,7 @@ from stackitup_drake.build.loop import (
     REGROUND_LEVEL,
     GroundingRun,
     Iteration,
-    _with_hidden,
+    with_hidden_supports,
 )
 from stackitup_drake.build.order import assembly_order
 from stackitup_drake.build.pipeline import DEFAULT_CANDIDATES, BuildResult
@@ -270,7 +270,7 @@ class HiddenSupportUpdate(LeafSystem):
                          "blocks": [{"id": b.id, "type": b.type} for b in r.blocks]}
                         for r in repairs
                     ]
-                    graph = _with_hidden(graph, repaired, set(s.available))
+                    graph = with_hidden_supports(graph, repaired, set(s.available))
                     index = {b.id: b for b in repaired.blocks}
                     init, level = np.array([index[b.id].position for b in graph.blocks]), REGROUND_LEVEL
             if t + 1 >= self._max_iterations or (self._hidden and not step.added):
