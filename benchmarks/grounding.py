@@ -98,7 +98,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--timing-only", action="store_true")
     args = ap.parse_args()
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)  # many small batches: one thread is fastest
     library = BlockLibrary.default()
     models = RelationModels()
     if not args.timing_only:
