@@ -78,13 +78,19 @@ def timing(args, library, models) -> None:
         gen = StructureGenerator(library, GeneratorConfig(min_blocks=n, max_blocks=n))
         times, sizes = [], []
         for k in range(args.timing_graphs):
-            structure = gen.generate(SEED_BASE + 7_000_000 + 1000 * n + k, n_blocks=n)
+            try:
+                structure = gen.generate(SEED_BASE + 7_000_000 + 1000 * n + k, n_blocks=n)
+            except RuntimeError as exc:  # the workspace holds about 30 generator blocks at most
+                print(f"  {n:3d} blocks: no structure ({exc})")
+                break
             graph = graph_from_structure(structure)
             start = time.perf_counter()
             ground_graph(graph, library, models, candidates=args.candidates, seed=k, levels=args.levels,
                          langevin_steps=args.langevin_steps, use_sketch=False)
             times.append(time.perf_counter() - start)
             sizes.append(len(structure))
+        if not times:
+            continue
         print(f"  {n:3d} blocks (got {np.mean(sizes):.1f}): median {np.median(times):.2f} s, max {max(times):.2f} s")
 
 
