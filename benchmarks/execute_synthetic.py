@@ -52,6 +52,8 @@ def main() -> None:
     parser.add_argument("--max-blocks", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, help="keep each run's folder here (default: a temporary folder)")
+    parser.add_argument("--builds", type=Path,
+                        help="also every structure.json under this folder (e.g. `stackitup evaluate --out` results)")
     args = parser.parse_args()
 
     library = BlockLibrary.default()
@@ -63,6 +65,12 @@ def main() -> None:
         if len(structure) <= args.max_blocks:
             cases[f"generator seed {seed}"] = structure
         seed += 1
+
+    if args.builds is not None:
+        for path in sorted(args.builds.rglob("structure.json")):
+            doc = json.loads(path.read_text())
+            lib = BlockLibrary.from_dict(doc["library"], source=str(path)) if "library" in doc else library
+            cases[f"build {path.parent.name}"] = Structure.load(path, lib)
 
     root = args.out or Path(tempfile.mkdtemp(prefix="execute-bench-"))
     rows, reasons = [], collections.Counter()
@@ -93,7 +101,8 @@ def main() -> None:
     wall = sum(r.wall_time_s for r, _ in rows)
     per_block = np.concatenate([r.planning_time_per_block_s for r, _ in rows]) if rows else np.zeros(1)
     print()
-    print(f"structures: {len(cases)} ({args.structures} from the generator, <= {args.max_blocks} blocks, + 3 hand-made)")
+    print(f"structures: {len(cases)} ({args.structures} from the generator, <= {args.max_blocks} blocks, + 3 hand-made"
+          + (f", + builds under {args.builds}" if args.builds else "") + ")")
     print(f"buildable (planned): {n_built}; unbuildable: {len(cases) - n_built} ({dict(reasons)})")
     print(f"success rate of buildable: {successes}/{n_built} = {successes / max(n_built, 1):.1%}")
     print(f"simulation speed: {sim:.0f} sim s in {wall:.0f} wall s = {sim / max(wall, 1e-9):.2f}x real time")
