@@ -85,7 +85,6 @@ def ground_iteratively(
     iterations: list[Iteration] = []
     init, level = None, (FAITHFUL_INIT_LEVEL if hidden_supports else None)
     next_id = max(b.id for b in graph.blocks) + 1
-    structure = None
     for t in range(max_iterations):
         started = time.perf_counter()
         faithful = hidden_supports or t == 0

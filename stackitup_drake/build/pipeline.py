@@ -96,12 +96,42 @@ class BuildResult:
         return [out_dir / n for n in names]
 
 
-def _settled(structure: Structure) -> Structure:
+def settled(structure: Structure) -> Structure:
     """Blocks resting exactly on their highest supports (the simulator's starting poses)."""
     positions = rest_positions(structure) if len(structure) else []
     return Structure([
         Block(b.id, b.type, b.size, p, b.hidden, b.sketch_box) for b, p in zip(structure.blocks, positions)
     ])
+
+
+def describe_iteration(step: Iteration) -> str:
+    """One progress line for a forward-backward iteration."""
+    verdict = "stands" if step.stable else f"blocks {step.falling} fall ({step.judge} judge)"
+    added = "; ".join(
+        f"hidden {a['kind']} ({', '.join(b['type'] for b in a['blocks'])}) for block {a['for_block']}"
+        for a in step.added
+    )
+    return (f"iteration {step.index}: {len(step.structure)} blocks, {verdict}"
+            + (f"; adding {added}" if added else "") + f" ({step.seconds:.1f} s)")
+
+
+def finish(run: GroundingRun, sketch: Sketch, library: BlockLibrary,
+           say: Callable[[str], None]) -> tuple[Structure, SimResult, list[int], bool]:
+    """The grounded structure with the sketch's boxes on its visible blocks, settled onto its supports,
+    its simulation verdict (the loop's when it ran one) and an assembly order."""
+    boxes = {b.id: b.box_px for b in sketch.boxes}
+    structure = settled(Structure([
+        Block(b.id, b.type, b.size, b.position, b.hidden, None if b.hidden else boxes.get(b.id))
+        for b in run.structure.blocks
+    ]))
+    sim = run.sim
+    if sim is None:
+        say("simulating the result in Drake ...")
+        sim = simulate(structure, library, validate=False)
+    order, self_supporting = assembly_order(structure, library)
+    say(f"{'stable' if sim.stable else 'NOT stable'} in simulation: {sim.stability:.0%} of "
+        f"{len(structure)} blocks stay ({sum(b.hidden for b in structure.blocks)} hidden)")
+    return structure, sim, order, self_supporting
 
 
 def build_from_graph(
@@ -119,31 +149,10 @@ def build_from_graph(
 ) -> BuildResult:
     started = time.perf_counter()
     say = progress or (lambda _msg: None)
-
-    def on_iteration(step: Iteration) -> None:
-        verdict = "stands" if step.stable else f"blocks {step.falling} fall ({step.judge} judge)"
-        added = "; ".join(
-            f"hidden {a['kind']} ({', '.join(b['type'] for b in a['blocks'])}) for block {a['for_block']}"
-            for a in step.added
-        )
-        say(f"iteration {step.index}: {len(step.structure)} blocks, {verdict}"
-            + (f"; adding {added}" if added else "") + f" ({step.seconds:.1f} s)")
-
     run = ground_iteratively(graph, library, models, seed=seed, candidates=candidates,
                              max_iterations=max_iterations, hidden_supports=hidden_supports,
-                             progress=on_iteration)
-    boxes = {b.id: b.box_px for b in sketch.boxes}
-    structure = _settled(Structure([
-        Block(b.id, b.type, b.size, b.position, b.hidden, None if b.hidden else boxes.get(b.id))
-        for b in run.structure.blocks
-    ]))
-    sim = run.sim
-    if sim is None:
-        say("simulating the result in Drake ...")
-        sim = simulate(structure, library, validate=False)
-    order, self_supporting = assembly_order(structure, library)
-    say(f"{'stable' if sim.stable else 'NOT stable'} in simulation: {sim.stability:.0%} of "
-        f"{len(structure)} blocks stay ({sum(b.hidden for b in structure.blocks)} hidden)")
+                             progress=lambda step: say(describe_iteration(step)))
+    structure, sim, order, self_supporting = finish(run, sketch, library, say)
     return BuildResult(source, sketch, library, graph, run, structure, sim, order, self_supporting, seed,
                        hidden_supports, time.perf_counter() - started)
 

@@ -26,7 +26,7 @@ from stackitup_drake.robot.order import BuildabilityError
 from stackitup_drake.robot.planner import Plan, Planner
 from stackitup_drake.robot.scenario import Scenario, load_scenario
 from stackitup_drake.robot.station import Station, build_station
-from stackitup_drake.robot.timeline import SETTLE_TIME, Timeline, build_timeline
+from stackitup_drake.robot.timeline import Timeline, build_timeline
 from stackitup_drake.stability.sim import DEFAULT_SETTINGS
 
 POSITION_TOL = 0.005  # m

@@ -38,7 +38,7 @@ from pydrake.systems.primitives import ConstantValueSource
 
 from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.build.loop import MAX_ITERATIONS, Iteration
-from stackitup_drake.build.pipeline import DEFAULT_CANDIDATES, BuildResult
+from stackitup_drake.build.pipeline import DEFAULT_CANDIDATES, BuildResult, describe_iteration
 from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.errors import StackitupError
 from stackitup_drake.systems.design import (
@@ -166,13 +166,7 @@ def build_pipeline(
     say = progress or (lambda _msg: None)
 
     def on_iteration(step: Iteration) -> None:
-        verdict = "stands" if step.stable else f"blocks {step.falling} fall ({step.judge} judge)"
-        added = "; ".join(
-            f"hidden {a['kind']} ({', '.join(b['type'] for b in a['blocks'])}) for block {a['for_block']}"
-            for a in step.added
-        )
-        say(f"iteration {step.index}: {len(step.structure)} blocks, {verdict}"
-            + (f"; adding {added}" if added else "") + f" ({step.seconds:.1f} s)")
+        say(describe_iteration(step))
 
     builder = DiagramBuilder()
     add = builder.AddNamedSystem

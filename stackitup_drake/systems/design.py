@@ -25,7 +25,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.build.hidden import SupportSearch
 from stackitup_drake.build.loop import (
     FAITHFUL_INIT_LEVEL,
@@ -35,14 +35,13 @@ from stackitup_drake.build.loop import (
     Iteration,
     with_hidden_supports,
 )
-from stackitup_drake.build.order import assembly_order
-from stackitup_drake.build.pipeline import DEFAULT_CANDIDATES, BuildResult
+from stackitup_drake.build.pipeline import DEFAULT_CANDIDATES, BuildResult, finish
 from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.grounding.ground import GroundingResult, ground_graph, relation_satisfaction
 from stackitup_drake.relations import RelationGraph, graph_from_sketch
 from stackitup_drake.sketch import Sketch
 from stackitup_drake.stability.lp import lp_stability
-from stackitup_drake.stability.sim import SimResult, rest_positions, simulate
+from stackitup_drake.stability.sim import SimResult, simulate
 
 STAGE_PERIOD = 1.0  # s of pipeline time per forward-backward iteration and per later stage
 STAGE_OFFSET = 0.5  # s: the k-th update happens at k + 0.5, so AdvanceTo(k) has made k of them
@@ -329,32 +328,13 @@ class StructureFinisher(LeafSystem):
             return EventStatus.DidNothing()
         started = time.perf_counter()
         sketch: Sketch = self._sketch.Eval(context)
-        boxes = {b.id: b.box_px for b in sketch.boxes}
-        structure = settled(Structure([
-            Block(b.id, b.type, b.size, b.position, b.hidden, None if b.hidden else boxes.get(b.id))
-            for b in run.structure.blocks
-        ]))
-        sim = run.sim
-        if sim is None:
-            self._progress("simulating the result in Drake ...")
-            sim = simulate(structure, self._library, validate=False)
-        order, self_supporting = assembly_order(structure, self._library)
-        self._progress(f"{'stable' if sim.stable else 'NOT stable'} in simulation: {sim.stability:.0%} of "
-                       f"{len(structure)} blocks stay ({sum(b.hidden for b in structure.blocks)} hidden)")
+        structure, sim, order, self_supporting = finish(run, sketch, self._library, self._progress)
         seconds = sum(it.seconds for it in run.iterations) + time.perf_counter() - started
         result = BuildResult(Path(self._path.Eval(context)), sketch, self._library, self._graph0.Eval(context), run,
                              structure, sim, order, self_supporting, self._seed, self._hidden,
                              seconds)
         state.get_mutable_abstract_state(self._state).set_value(result)
         return EventStatus.Succeeded()
-
-
-def settled(structure: Structure) -> Structure:
-    """Blocks resting exactly on their highest supports (the simulator's starting poses)."""
-    positions = rest_positions(structure) if len(structure) else []
-    return Structure([
-        Block(b.id, b.type, b.size, p, b.hidden, b.sketch_box) for b, p in zip(structure.blocks, positions)
-    ])
 
 
 def recorded(structure: Structure) -> Structure:
