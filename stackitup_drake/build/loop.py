@@ -100,18 +100,9 @@ def ground_iteratively(
             _report(progress, step)
             return GroundingRun(step.structure, graph, True, iterations, f"stable after {t + 1} iteration(s)", sim)
         if hidden_supports:
-            search = SupportSearch(library, next_id)
-            repaired, repairs = search.repair_all(step.structure, step.falling)
-            next_id = search.next_id
-            if repairs:
-                step.added = [
-                    {"for_block": r.target, "kind": r.kind,
-                     "blocks": [{"id": b.id, "type": b.type} for b in r.blocks]}
-                    for r in repairs
-                ]
-                graph = with_hidden_supports(graph, repaired, available)
-                index = {b.id: b for b in repaired.blocks}
-                init, level = np.array([index[b.id].position for b in graph.blocks]), REGROUND_LEVEL
+            graph, repaired_init, next_id = backward_step(step, graph, library, next_id, available)
+            if repaired_init is not None:
+                init, level = repaired_init, REGROUND_LEVEL
         step.seconds = time.perf_counter() - started
         _report(progress, step)
         if hidden_supports and not step.added:
@@ -124,7 +115,32 @@ def ground_iteratively(
     step.seconds = time.perf_counter() - started
     iterations.append(step)
     _report(progress, step)
-    best = min(iterations, key=lambda it: len(it.falling))  # fewest falling; the earliest among equals
+    return last_resort_run(iterations, graph, sim)
+
+
+def backward_step(step: Iteration, graph: RelationGraph, library: BlockLibrary, next_id: int,
+                  available: set[str]) -> tuple[RelationGraph, np.ndarray | None, int]:
+    """Repair the blocks ``step`` found falling with hidden supports (recorded in ``step.added``).
+    Returns G_{t+1}, the repaired layout to seed its grounding (None when nothing helped) and the next
+    free block id."""
+    search = SupportSearch(library, next_id)
+    repaired, repairs = search.repair_all(step.structure, step.falling)
+    if not repairs:
+        return graph, None, search.next_id
+    step.added = [
+        {"for_block": r.target, "kind": r.kind, "blocks": [{"id": b.id, "type": b.type} for b in r.blocks]}
+        for r in repairs
+    ]
+    graph = with_hidden_supports(graph, repaired, available)
+    index = {b.id: b for b in repaired.blocks}
+    return graph, np.array([index[b.id].position for b in graph.blocks]), search.next_id
+
+
+def last_resort_run(iterations: list[Iteration], graph: RelationGraph, sim: SimResult | None) -> GroundingRun:
+    """The run after the last-resort grounding (the last of ``iterations``, with its simulation verdict
+    ``sim``): the iteration with the fewest falling blocks, the earliest among equals."""
+    step = iterations[-1]
+    best = min(iterations, key=lambda it: len(it.falling))
     reason = ("stable after moving blocks to stand" if step.stable
               else f"not stable after {len(iterations)} iterations")
     return GroundingRun(best.structure, graph, best.stable, iterations, reason, sim if best is step else None)

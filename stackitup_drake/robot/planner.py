@@ -65,6 +65,25 @@ class Plan:
         return [b.id for b in self.blocks]
 
 
+@dataclass(frozen=True)
+class Assembly:
+    """The first half of a plan: where each block starts and ends, its reachable grasps, and the order
+    (with the grasp chosen for each step)."""
+
+    structure: Structure
+    supply: np.ndarray  # (N, 3) start centres following structure.blocks
+    goals: np.ndarray  # (N, 3) resting centres following structure.blocks
+    grasps: list[list[Grasp]]  # per block, its grasps reachable at the supply and at the goal
+    steps: list[Step]  # the order: block index and grasp
+    travel_height: float  # m, for detours over the top
+    rng_state: dict  # the planner's random stream after the grasp checks (the motion planning goes on from it)
+    seconds: float
+
+    @property
+    def order(self) -> list[int]:
+        return [self.structure.blocks[s.index].id for s in self.steps]
+
+
 def _natural_yaw(base_xy: np.ndarray, p: np.ndarray) -> float:
     """The hand's yaw at the ready posture with joint 1 turned towards ``p`` (see grasps.candidate_grasps)."""
     return float(np.arctan2(p[1] - base_xy[1], p[0] - base_xy[0]))
@@ -131,6 +150,11 @@ class Planner:
 
     def plan(self, structure: Structure, progress=None) -> Plan:
         """The full plan; ``progress`` (a tqdm bar or None) advances by one per planned block."""
+        on_block = None if progress is None else (lambda _bp, _k, _n: progress.update(1))
+        return self.plan_motions(self.plan_assembly(structure), on_block)
+
+    def plan_assembly(self, structure: Structure) -> Assembly:
+        """Check the structure stands, lay out the supply, find the reachable grasps and the order."""
         start = time.perf_counter()
         validate_structure(structure)
         if not structure.blocks:
@@ -143,13 +167,22 @@ class Planner:
         supply = supply_positions(structure, self.scenario)
         grasps = self.reachable_grasps(structure, supply, goals)
         steps = assembly_order(structure, self.library, grasps, self.base_xy)
+        return Assembly(structure, supply, goals, grasps, steps, self.travel_height, self.rng.bit_generator.state,
+                        time.perf_counter() - start)
 
+    def plan_motions(self, assembly: Assembly, on_block=None) -> Plan:
+        """Key poses, IK and trajectories for every block of ``assembly`` in order, then home.
+        ``on_block(block_plan, k, n)`` is called after each block."""
+        start = time.perf_counter()
+        self.rng.bit_generator.state = assembly.rng_state
+        self.travel_height = assembly.travel_height
+        structure, supply, goals = assembly.structure, assembly.supply, assembly.goals
         lo, hi = structure.lo_hi()
         contacts = support_contacts(lo, hi)
         placed: list[int] = []
         q_now = full_q(fr3.Q_READY, fr3.FINGER_POSITION_UPPER)
         plans = []
-        for step in steps:
+        for step in assembly.steps:
             t0 = time.perf_counter()
             supports = tuple(
                 structure.blocks[j].id for j in contacts.lower[(contacts.upper == step.index) & (contacts.lower != TABLE)]
@@ -159,11 +192,11 @@ class Planner:
             plans.append(bp)
             placed.append(step.index)
             q_now = bp.q["retreat"]
-            if progress is not None:
-                progress.update(1)
+            if on_block is not None:
+                on_block(bp, len(plans), len(assembly.steps))
         scene = build_planning_scene(self.scenario, self._fixed(structure, supply, goals, placed, None))
         home = self._segment(scene, "home", [q_now, full_q(fr3.Q_READY, q_now[7])], [])
-        return Plan(structure, plans, supply, goals, home, time.perf_counter() - start)
+        return Plan(structure, plans, supply, goals, home, assembly.seconds + time.perf_counter() - start)
 
     def _fixed(self, structure, supply, goals, placed: list[int], exclude: int | None) -> list[FixedBox]:
         """Blocks lying still: the placed ones at their goals, the others in the supply area."""

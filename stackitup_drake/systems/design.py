@@ -26,14 +26,14 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from stackitup_drake.blocks import BlockLibrary, Structure
-from stackitup_drake.build.hidden import SupportSearch
 from stackitup_drake.build.loop import (
     FAITHFUL_INIT_LEVEL,
     MAX_ITERATIONS,
     REGROUND_LEVEL,
     GroundingRun,
     Iteration,
-    with_hidden_supports,
+    backward_step,
+    last_resort_run,
 )
 from stackitup_drake.build.pipeline import DEFAULT_CANDIDATES, BuildResult, finish
 from stackitup_drake.diffusion.sampler import RelationModels
@@ -248,11 +248,7 @@ class HiddenSupportUpdate(LeafSystem):
         iterations = [*s.iterations, step]
         graph, next_id, new = request.graph, s.next_id, None
         if request.last_resort:
-            best = min(iterations, key=lambda it: len(it.falling))  # fewest falling; the earliest among equals
-            reason = ("stable after moving blocks to stand" if step.stable
-                      else f"not stable after {len(iterations)} iterations")
-            run = GroundingRun(best.structure, graph, best.stable, iterations, reason,
-                               verdict.sim if best is step else None)
+            run = last_resort_run(iterations, graph, verdict.sim)
         elif step.stable:
             run = GroundingRun(step.structure, graph, True, iterations, f"stable after {t + 1} iteration(s)",
                                verdict.sim)
@@ -260,18 +256,9 @@ class HiddenSupportUpdate(LeafSystem):
             run = None
             init, level = request.init_m, request.init_level
             if self._hidden:
-                search = SupportSearch(self._library, next_id)
-                repaired, repairs = search.repair_all(step.structure, step.falling)
-                next_id = search.next_id
-                if repairs:
-                    step.added = [
-                        {"for_block": r.target, "kind": r.kind,
-                         "blocks": [{"id": b.id, "type": b.type} for b in r.blocks]}
-                        for r in repairs
-                    ]
-                    graph = with_hidden_supports(graph, repaired, set(s.available))
-                    index = {b.id: b for b in repaired.blocks}
-                    init, level = np.array([index[b.id].position for b in graph.blocks]), REGROUND_LEVEL
+                graph, repaired_init, next_id = backward_step(step, graph, self._library, next_id, set(s.available))
+                if repaired_init is not None:
+                    init, level = repaired_init, REGROUND_LEVEL
             if t + 1 >= self._max_iterations or (self._hidden and not step.added):
                 # Last resort: let the blocks move until they stand (the ablation's grounding) on the final graph.
                 new = GroundingRequest(graph, self._seed + self._max_iterations, False, init,

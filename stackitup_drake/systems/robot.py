@@ -15,49 +15,19 @@ within one event, like :class:`StabilityEvaluator` runs the blocks' plant.
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass
 
-import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.errors import StackitupError
-from stackitup_drake.robot import fr3_model as fr3
 from stackitup_drake.robot.execute import ExecutionResult, simulate_plan
-from stackitup_drake.robot.grasps import Grasp
-from stackitup_drake.robot.ik import full_q
-from stackitup_drake.robot.order import BuildabilityError, Step, assembly_order
-from stackitup_drake.robot.planner import TRAVEL_HEIGHT, Plan, Planner
-from stackitup_drake.robot.planning_scene import build_planning_scene
+from stackitup_drake.robot.order import BuildabilityError
+from stackitup_drake.robot.planner import Assembly, Plan, Planner
 from stackitup_drake.robot.scenario import Scenario
-from stackitup_drake.robot.supply import supply_positions
 from stackitup_drake.robot.timeline import Timeline, build_timeline
-from stackitup_drake.stability.geometry import TABLE, support_contacts, validate_structure
-from stackitup_drake.stability.lp import lp_stability
-from stackitup_drake.stability.sim import rest_positions
 from stackitup_drake.systems.design import STAGE_OFFSET, STAGE_PERIOD
-
-
-@dataclass(frozen=True)
-class Assembly:
-    """The assembly planner's result: where each block starts and ends, its reachable grasps, and the
-    order (with the grasp chosen for each step)."""
-
-    structure: Structure
-    supply: np.ndarray  # (N, 3) start centres following structure.blocks
-    goals: np.ndarray  # (N, 3) resting centres following structure.blocks
-    grasps: list[list[Grasp]]  # per block, its grasps reachable at the supply and at the goal
-    steps: list[Step]  # the order: block index and grasp
-    travel_height: float  # m, for detours over the top
-    rng_state: dict  # the planner's random stream after the grasp checks (the motion planner goes on from it)
-    seconds: float
-
-    @property
-    def order(self) -> list[int]:
-        return [self.structure.blocks[s.index].id for s in self.steps]
 
 
 def _abstract(model=None):
@@ -111,22 +81,7 @@ class AssemblyPlanner(_Latch):
         self._output("order", lambda a: a.order)
 
     def compute(self, structure: Structure) -> Assembly:
-        start = time.perf_counter()
-        planner = Planner(self._scenario, self._library, seed=self._seed)
-        validate_structure(structure)
-        if not structure.blocks:
-            raise BuildabilityError("no_stable_order", [], "the structure has no blocks")
-        judge = lp_stability(structure, self._library, validate=False)
-        if not judge.stable:
-            raise BuildabilityError("unstable", judge.falling,
-                                    f"blocks {', '.join(map(str, judge.falling))} would fall (fast judge)")
-        goals = rest_positions(structure)
-        travel = max(TRAVEL_HEIGHT, float(structure.lo_hi()[1][:, 2].max()) + 0.15)
-        supply = supply_positions(structure, self._scenario)
-        grasps = planner.reachable_grasps(structure, supply, goals)
-        steps = assembly_order(structure, self._library, grasps, planner.base_xy)
-        return Assembly(structure, supply, goals, grasps, steps, travel, planner.rng.bit_generator.state,
-                        time.perf_counter() - start)
+        return Planner(self._scenario, self._library, seed=self._seed).plan_assembly(structure)
 
 
 class MotionPlanner(_Latch):
@@ -142,32 +97,11 @@ class MotionPlanner(_Latch):
         self._output("timeline", lambda r: r[1])
 
     def compute(self, assembly: Assembly) -> tuple[Plan, Timeline]:
-        start = time.perf_counter()
-        planner = Planner(self._scenario, self._library, seed=self._seed)
-        planner.rng.bit_generator.state = assembly.rng_state
-        planner.travel_height = assembly.travel_height
-        structure, supply, goals = assembly.structure, assembly.supply, assembly.goals
-        lo, hi = structure.lo_hi()
-        contacts = support_contacts(lo, hi)
-        placed: list[int] = []
-        q_now = full_q(fr3.Q_READY, fr3.FINGER_POSITION_UPPER)
-        plans = []
-        for step in assembly.steps:
-            t0 = time.perf_counter()
-            supports = tuple(
-                structure.blocks[j].id for j in contacts.lower[(contacts.upper == step.index) & (contacts.lower != TABLE)]
-            )
-            bp = planner._plan_block(structure, step, supply, goals, placed, supports, q_now)
-            bp.planning_seconds = time.perf_counter() - t0
-            plans.append(bp)
-            placed.append(step.index)
-            q_now = bp.q["retreat"]
+        def on_block(bp, k, n):
             if self._progress is not None:
-                self._progress(f"planned block {bp.id} ({len(plans)}/{len(assembly.steps)}) in "
-                               f"{bp.planning_seconds:.1f} s")
-        scene = build_planning_scene(self._scenario, planner._fixed(structure, supply, goals, placed, None))
-        home = planner._segment(scene, "home", [q_now, full_q(fr3.Q_READY, q_now[7])], [])
-        plan = Plan(structure, plans, supply, goals, home, assembly.seconds + time.perf_counter() - start)
+                self._progress(f"planned block {bp.id} ({k}/{n}) in {bp.planning_seconds:.1f} s")
+
+        plan = Planner(self._scenario, self._library, seed=self._seed).plan_motions(assembly, on_block)
         return plan, build_timeline(plan, self._scenario.hand_controller)
 
 
