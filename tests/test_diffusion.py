@@ -78,3 +78,36 @@ def test_grounding_a_sketch_graph_with_freshly_trained_models(tmp_path):
     lo, hi = result.structure.lo_hi()
     assert len(result.structure) == len(parsed.sketch.boxes) and np.all(lo[:, 2] >= -1e-9)
     assert len(result.candidates) == 2 and 0.0 <= result.satisfaction <= 1.0
+
+
+def test_stacked_composite_estimate_equals_one_model_call_per_instance():
+    """CompositeEps (stacked MLPs, precomputed encodings) gives exactly what calling each shipped model on
+    each relation instance and averaging per block gives."""
+    from stackitup_drake.diffusion.composite import CompositeEps
+    from stackitup_drake.diffusion.nets import normalise_sizes
+    from stackitup_drake.diffusion.sampler import _batches, _levels
+
+    models = RelationModels()
+    instances = [  # MLPs of arity 1, 2 (two instance-count buckets) and 3, a transformer; block 5 in none
+        Instance("center-in", (0,)), Instance("left-of", (0, 1)), Instance("left-of", (1, 2)),
+        Instance("left-of", (2, 3)), Instance("touching-along-x", (3, 4)),
+        Instance("two-pillar-single-top-bridge", (0, 1, 2), (1, 1, 2)),
+        Instance("horizontal-aligned-in-a-line", (1, 2, 3, 4)),
+    ]
+    sizes = normalise_sizes(torch.tensor([[0.05, 0.05, 0.05], [0.03, 0.03, 0.1], [0.12, 0.03, 0.03]] * 2))
+    k, levels = 3, _levels(5)
+    batches = _batches(models, instances)
+    composite = CompositeEps(batches, sizes, k, levels)
+    x = torch.randn((k, 6, 3), generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        for t in levels[::2]:
+            total, count = torch.zeros_like(x), torch.zeros(6)
+            for b in batches:
+                for row, m, tiers in zip(b.index, b.mask, b.tiers):
+                    eps = b.model(x[:, row], sizes[row].expand(k, -1, -1), tiers.expand(k, -1), m.expand(k, -1),
+                                  torch.full((k,), t))
+                    total[:, row[m]] += eps[:, m]
+                    count[row[m]] += 1
+            expected = total / count.clamp(min=1)[None, :, None]
+            expected[:, 5] = 0.3 * x[:, 5]
+            assert torch.allclose(composite(x, t, 0.3), expected, atol=1e-4)

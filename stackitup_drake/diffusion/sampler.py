@@ -5,7 +5,7 @@ the estimates of the relation instances it takes part in (each model sees only i
 in many relations moves no faster than one in a single relation. At each of ``levels`` noise levels,
 ``langevin_steps`` unadjusted Langevin steps sample the product at that level, then one ancestral step
 moves on to the next, lower level. All instances of one relation type are batched into one forward pass,
-for all K candidate structures at once.
+for all K candidate structures at once, and MLP models of one arity run stacked (see composite.py).
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from stackitup_drake.diffusion.composite import CompositeEps, InstanceBatch
 from stackitup_drake.diffusion.nets import RelationDenoiser, denormalise_poses, normalise_poses, normalise_sizes
 from stackitup_drake.diffusion.schedule import T, alpha_bar
 from stackitup_drake.diffusion.train import load_model
@@ -55,15 +56,7 @@ class Instance:
     tiers: tuple[int, ...] = ()
 
 
-@dataclass
-class _Batch:
-    model: RelationDenoiser
-    index: torch.Tensor  # (R, A) block indices, padded with 0
-    mask: torch.Tensor  # (R, A) bool
-    tiers: torch.Tensor  # (R, A)
-
-
-def _batches(models: RelationModels, instances: list[Instance]) -> list[_Batch]:
+def _batches(models: RelationModels, instances: list[Instance]) -> list[InstanceBatch]:
     by_type: dict[str, list[Instance]] = {}
     for inst in instances:
         if inst.relation in models:
@@ -84,38 +77,12 @@ def _batches(models: RelationModels, instances: list[Instance]) -> list[_Batch]:
             mask[r, :k] = True
             if inst.tiers:
                 tiers[r, :k] = torch.tensor(inst.tiers)
-        batches.append(_Batch(model, index, mask, tiers))
+        batches.append(InstanceBatch(model, index, mask, tiers))
     return batches
 
 
 def _levels(levels: int, start: int = T) -> list[int]:
     return sorted({int(round(t)) for t in np.linspace(start, 1, levels)}, reverse=True)
-
-
-@torch.no_grad()
-def composite_eps(batches: list[_Batch], x: torch.Tensor, sizes: torch.Tensor, t: int) -> torch.Tensor:
-    """Mean noise estimate per block over its relation instances; (K, N, 3). Blocks in no relation get
-    the estimate of a standard normal prior."""
-    k, n, _ = x.shape
-    total = torch.zeros_like(x)
-    count = torch.zeros((n,), dtype=x.dtype)
-    sigma = float((1 - alpha_bar()[t]).sqrt())
-    for b in batches:
-        r, a = b.index.shape
-        poses = x[:, b.index]  # (K, R, A, 3)
-        sz = sizes[b.index][None].expand(k, r, a, 3)
-        m = b.mask[None].expand(k, r, a)
-        tiers = b.tiers[None].expand(k, r, a)
-        tt = torch.full((k * r,), t, dtype=torch.long)
-        eps = b.model(poses.reshape(k * r, a, 3), sz.reshape(k * r, a, 3), tiers.reshape(k * r, a),
-                      m.reshape(k * r, a), tt).reshape(k, r, a, 3)
-        flat = b.index[b.mask]
-        total.index_add_(1, flat, eps[:, b.mask])
-        count.index_add_(0, flat, torch.ones(len(flat), dtype=x.dtype))
-    lonely = count == 0
-    out = total / count.clamp(min=1)[None, :, None]
-    out[:, lonely] = sigma * x[:, lonely]
-    return out
 
 
 @torch.no_grad()
@@ -138,10 +105,10 @@ def sample_poses(
     gen = torch.Generator().manual_seed(seed)
     n = len(sizes_m)
     sizes = normalise_sizes(torch.as_tensor(np.asarray(sizes_m), dtype=torch.float32))
-    batches = _batches(models, instances)
     ab = alpha_bar()
     start = T if init_m is None or init_level is None else init_level
     ts = _levels(levels, start)
+    composite_eps = CompositeEps(_batches(models, instances), sizes, candidates, ts)
     noise = torch.randn((candidates, n, 3), generator=gen)
     if init_m is None or init_level is None:
         x = noise
@@ -151,11 +118,11 @@ def sample_poses(
     for i, t in enumerate(ts):
         sigma2 = float(1 - ab[t])
         for _ in range(langevin_steps):  # ULA at this level: x += eta * score + sqrt(2 eta) xi
-            eps = composite_eps(batches, x, sizes, t)
+            eps = composite_eps(x, t, np.sqrt(sigma2))
             eta = step_scale * sigma2
             x = x - eta / np.sqrt(sigma2) * eps + np.sqrt(2 * eta) * torch.randn(x.shape, generator=gen)
         s = ts[i + 1] if i + 1 < len(ts) else 0
-        eps = composite_eps(batches, x, sizes, t)
+        eps = composite_eps(x, t, np.sqrt(sigma2))
         x = _ancestral_step(x, eps, float(ab[t]), float(ab[s]), gen)
     return denormalise_poses(x).numpy().astype(float)
 

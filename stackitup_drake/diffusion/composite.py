@@ -1,0 +1,166 @@
+"""The composite noise estimate of a relation graph, evaluated fast for many small models at once.
+
+A graph's score is the sum of one model's estimate per relation instance. Called naively, that is a
+dozen or more small forward passes per Langevin step, each dominated by per-call overhead rather than
+arithmetic. :class:`CompositeEps` computes the same numbers with far fewer calls:
+
+- everything that does not change during sampling is computed once: the shape (and tier) encodings of
+  each instance's blocks, and each model's time encoding at every noise level the sampler visits;
+- MLP denoisers of the same arity (and similar instance counts) run together, their weights stacked, as
+  batched matrix products (``torch.baddbmm``) over zero-padded instance rows.
+
+Transformers run one model at a time (their fused encoder kernel is already efficient), with the same
+precomputed tokens.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from stackitup_drake.diffusion.nets import RelationDenoiser
+
+
+@dataclass
+class InstanceBatch:
+    """All instances of one relation type: block indices (R, A), padded with 0, and their mask/tiers."""
+
+    model: RelationDenoiser
+    index: torch.Tensor  # (R, A) long
+    mask: torch.Tensor  # (R, A) bool
+    tiers: torch.Tensor  # (R, A) long
+
+
+def _linears(seq: nn.Sequential) -> list[nn.Linear]:
+    return [m for m in seq if isinstance(m, nn.Linear)]
+
+
+class _MLPGroup:
+    """MLP denoisers of one arity and size, stacked: G models, each over its own R_g instances x K candidates."""
+
+    def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, levels: list[int]):
+        self.batches = batches
+        self.k = k
+        models = [b.model for b in batches]
+        arity, h = models[0].spec.arity, models[0].spec.hidden
+        self.rows = max(len(b.index) for b in batches) * k  # padded rows per model
+        g = len(models)
+        # Constant per-block features: shape encoding (+ tier embedding), (G, rows, A, h).
+        const = torch.zeros((g, self.rows, arity, h))
+        for i, b in enumerate(batches):
+            feats = b.model.shape_encoder(sizes[b.index])
+            if b.model.tier_embedding is not None:
+                feats = feats + b.model.tier_embedding(b.tiers)
+            const[i, : len(b.index) * k] = feats.repeat(k, 1, 1)  # row = candidate * R + instance
+        self.index = torch.zeros((g, self.rows, arity), dtype=torch.long)
+        self.mask = torch.zeros((g, self.rows, arity), dtype=torch.bool)
+        for i, b in enumerate(batches):
+            self.index[i, : len(b.index) * k] = b.index.repeat(k, 1)
+            self.mask[i, : len(b.index) * k] = b.mask.repeat(k, 1)
+        self.candidate = (torch.arange(self.rows) // torch.tensor([max(len(b.index), 1) for b in batches])[:, None])
+        self.candidate = self.candidate.clamp(max=k - 1)  # padded rows read candidate K-1; masked out later
+
+        def stack(layer: int, which: str) -> torch.Tensor:
+            return torch.stack([getattr(_linears(m.backbone)[layer], which) for m in models])
+
+        pose = [_linears(m.pose_encoder) for m in models]
+        self.p1_w = torch.stack([p[0].weight.T for p in pose])  # (G, 3, h)
+        self.p1_b = torch.stack([p[0].bias for p in pose])[:, None]
+        self.p2_w = torch.stack([p[1].weight.T for p in pose])  # (G, h, h)
+        self.p2_b = torch.stack([p[1].bias for p in pose])[:, None]
+        # The first backbone layer sees [block tokens, time]: split it so the time part and the constant
+        # block features are folded into a per-level bias.
+        w1 = stack(0, "weight")  # (G, 4h, A*h + h)
+        w1_tokens, w1_time = w1[:, :, : arity * h], w1[:, :, arity * h:]
+        self.w1 = w1_tokens.transpose(1, 2)  # (G, A*h, 4h)
+        const_term = torch.bmm(const.reshape(g, self.rows, arity * h), self.w1)  # (G, rows, 4h)
+        time = torch.stack([m.time_encoder(torch.tensor(levels)) for m in models])  # (G, L, h)
+        time_term = torch.bmm(time, w1_time.transpose(1, 2)) + stack(0, "bias")[:, None]  # (G, L, 4h)
+        self.bias1 = {t: const_term + time_term[:, j][:, None] for j, t in enumerate(levels)}
+        self.rest = [(stack(i, "weight").transpose(1, 2), stack(i, "bias")[:, None]) for i in (1, 2, 3)]
+        self.arity, self.h = arity, h
+
+    def __call__(self, x: torch.Tensor, t: int) -> torch.Tensor:
+        """(G, rows, A, 3) noise estimates for candidate poses x (K, N, 3) at level t."""
+        g = len(self.batches)
+        cand = self.candidate
+        poses = x[cand[..., None].expand_as(self.index), self.index]  # (G, rows, A, 3)
+        flat = poses.reshape(g, self.rows * self.arity, 3)
+        tokens = torch.baddbmm(self.p1_b, flat, self.p1_w)
+        tokens = torch.baddbmm(self.p2_b, nn.functional.silu(tokens), self.p2_w)
+        hidden = torch.baddbmm(self.bias1[t], tokens.reshape(g, self.rows, self.arity * self.h), self.w1)
+        for w, b in self.rest:
+            hidden = torch.baddbmm(b, nn.functional.silu(hidden), w)
+        return hidden.reshape(g, self.rows, self.arity, 3) * self.mask[..., None]
+
+    def accumulate(self, eps: torch.Tensor, total: torch.Tensor, count: torch.Tensor) -> None:
+        """Add each real instance's estimate to its blocks' totals (K, N, 3) and counts (N,)."""
+        for i, b in enumerate(self.batches):
+            r = len(b.index)
+            e = eps[i, : r * self.k].reshape(self.k, r, self.arity, 3)
+            flat = b.index[b.mask]
+            total.index_add_(1, flat, e[:, b.mask])
+            count.index_add_(0, flat, torch.ones(len(flat), dtype=count.dtype))
+
+
+class _Transformer:
+    """One transformer denoiser over its instances x K candidates, with the constant tokens precomputed."""
+
+    def __init__(self, batch: InstanceBatch, sizes: torch.Tensor, k: int, levels: list[int]):
+        model = batch.model
+        self.batch, self.model, self.k = batch, model, k
+        r, a = batch.index.shape
+        const = model.shape_encoder(sizes[batch.index])
+        if model.tier_embedding is not None:
+            const = const + model.tier_embedding(batch.tiers)
+        const = const + model.slot_embedding(torch.arange(a))[None]
+        self.const = const.repeat(k, 1, 1)  # (K*R, A, h)
+        self.padding = ~batch.mask.repeat(k, 1)
+        time = model.time_encoder(torch.tensor(levels))
+        self.time = {t: time[j] for j, t in enumerate(levels)}
+
+    def __call__(self, x: torch.Tensor, t: int) -> torch.Tensor:
+        r, a = self.batch.index.shape
+        poses = x[:, self.batch.index].reshape(self.k * r, a, 3)
+        tokens = self.const + self.model.pose_encoder(poses) + self.time[t]
+        out = self.model.head(self.model.backbone(tokens, src_key_padding_mask=self.padding))
+        return out.reshape(self.k, r, a, 3)
+
+    def accumulate(self, eps: torch.Tensor, total: torch.Tensor, count: torch.Tensor) -> None:
+        b = self.batch
+        flat = b.index[b.mask]
+        total.index_add_(1, flat, eps[:, b.mask])
+        count.index_add_(0, flat, torch.ones(len(flat), dtype=count.dtype))
+
+
+class CompositeEps:
+    """eps(x, t) for K candidate structures: per block, the mean estimate over its relation instances;
+    blocks in no relation get the estimate of a standard normal prior (sigma_t x)."""
+
+    @torch.no_grad()
+    def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, levels: list[int]):
+        self.parts: list[_MLPGroup | _Transformer] = []
+        groups: dict[tuple[int, int, int], list[InstanceBatch]] = {}
+        for b in batches:
+            if b.model.spec.backbone == "mlp":
+                # Stack models of one shape whose instance counts are within a factor of two, so that
+                # padding at most doubles the rows.
+                bucket = (len(b.index) - 1).bit_length()
+                groups.setdefault((b.model.spec.arity, b.model.spec.hidden, bucket), []).append(b)
+            else:
+                self.parts.append(_Transformer(b, sizes, k, levels))
+        self.parts += [_MLPGroup(group, sizes, k, levels) for group in groups.values()]
+        self.n = len(sizes)
+
+    @torch.no_grad()
+    def __call__(self, x: torch.Tensor, t: int, sigma: float) -> torch.Tensor:
+        total = torch.zeros_like(x)
+        count = torch.zeros((self.n,), dtype=x.dtype)
+        for part in self.parts:
+            part.accumulate(part(x, t), total, count)
+        lonely = count == 0
+        out = total / count.clamp(min=1)[None, :, None]
+        out[:, lonely] = sigma * x[:, lonely]
+        return out
