@@ -42,6 +42,8 @@ CASES = {
     # the right pillar is 5 cm shorter: the beam rests on the left one only, its centre 9 cm away
     "beam on one of two pillars": (stack(("tall", -0.09, 0), ("column", 0.09, 0), ("long", 0, 0)), [2]),
     # board centre 4 cm beyond the 2 cm pillar edge; the cube at -2.5 cm brings the pair's back inside
+    # far beyond the default 2 m table: the simulated table grows to hold every block
+    "two towers 1.6 m apart": (stack(("cube_l", -0.2, 0), ("cube_l", -0.2, 0), ("cube_l", 1.4, 0), ("cube_s", 1.4, 0)), []),
     "cantilever with counterweight": (stack(("tall", 0, 0), ("board", 0.04, 0), ("cube_l", -0.025, 0)), []),
     "cantilever without counterweight": (stack(("tall", 0, 0), ("board", 0.04, 0)), [1]),
     "block floating in the air": (

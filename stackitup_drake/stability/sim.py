@@ -49,6 +49,7 @@ from stackitup_drake.stability.geometry import (
 )
 
 TABLE_SIZE = (2.0, 2.0, 0.1)
+TABLE_MARGIN = 0.5  # m of table beyond the outermost block, where toppled blocks land
 _GREY = (0.6, 0.6, 0.6)
 
 
@@ -116,13 +117,23 @@ def _material(settings: SimSettings) -> ProximityProperties:
     return props
 
 
-def add_table(plant: MultibodyPlant, settings: SimSettings = DEFAULT_SETTINGS) -> None:
-    """Weld a rigid-hydroelastic table to the world with its top face at z = 0."""
+def add_table(
+    plant: MultibodyPlant, settings: SimSettings = DEFAULT_SETTINGS, covering: Structure | None = None
+) -> None:
+    """Weld a rigid-hydroelastic table to the world with its top face at z = 0: TABLE_SIZE, centred on the
+    origin, or grown to reach TABLE_MARGIN beyond every block of ``covering`` (a wide structure's far
+    blocks would otherwise stand on nothing)."""
+    size, centre = np.array(TABLE_SIZE), np.zeros(2)
+    if covering is not None and covering.blocks:
+        lo, hi = covering.lo_hi()
+        low = np.minimum(lo[:, :2].min(axis=0) - TABLE_MARGIN, -size[:2] / 2)
+        high = np.maximum(hi[:, :2].max(axis=0) + TABLE_MARGIN, size[:2] / 2)
+        size[:2], centre = high - low, (low + high) / 2
     props = _material(settings)
-    AddRigidHydroelasticProperties(max(TABLE_SIZE), props)
-    X_WT = RigidTransform([0.0, 0.0, -TABLE_SIZE[2] / 2])
-    plant.RegisterCollisionGeometry(plant.world_body(), X_WT, Box(*TABLE_SIZE), "table", props)
-    plant.RegisterVisualGeometry(plant.world_body(), X_WT, Box(*TABLE_SIZE), "table", [0.8, 0.7, 0.55, 1.0])
+    AddRigidHydroelasticProperties(float(max(size)), props)
+    X_WT = RigidTransform([centre[0], centre[1], -size[2] / 2])
+    plant.RegisterCollisionGeometry(plant.world_body(), X_WT, Box(*size), "table", props)
+    plant.RegisterVisualGeometry(plant.world_body(), X_WT, Box(*size), "table", [0.8, 0.7, 0.55, 1.0])
 
 
 def add_blocks(
@@ -169,7 +180,7 @@ def build_scene(
     """The blocks of ``structure`` on a table in a finalized plant, optionally drawn in ``meshcat``."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(plant_config(settings), builder)
-    add_table(plant, settings)
+    add_table(plant, settings, covering=structure)
     bodies = add_blocks(plant, structure, block_masses(structure, library, settings.density), settings, library)
     plant.Finalize()
     if meshcat is not None:
