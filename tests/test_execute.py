@@ -5,9 +5,17 @@ from __future__ import annotations
 import json
 
 import pytest
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.cli import main
+from stackitup_drake.robot import fr3_model as fr3
+from stackitup_drake.robot.execute import ContactMonitor
+from stackitup_drake.robot.planner import Planner
+from stackitup_drake.robot.scenario import load_scenario
+from stackitup_drake.robot.station import build_station
+from stackitup_drake.robot.timeline import Phase, build_timeline
 
 LIB = BlockLibrary.default()
 
@@ -54,3 +62,52 @@ def test_unbuildable_structure_is_a_clear_error(tmp_path, capsys):
 def test_missing_structure_is_a_clear_error(tmp_path, capsys):
     assert main(["execute", str(tmp_path / "nothing")]) == 2
     assert "structure.json" in capsys.readouterr().err
+
+
+def test_contact_monitor_catches_the_arm_and_the_carried_block():
+    def block(i, kind, x, z):
+        size = LIB[kind].size
+        return Block(i, kind, size, [x, 0.0, z + size[2] / 2])
+
+    bridge = Structure([block(0, "column", -0.05, 0.0), block(1, "column", 0.05, 0.0), block(2, "bar", 0.0, 0.10)])
+    scenario = load_scenario()
+    plan = Planner(scenario, LIB, seed=0).plan(bridge)
+    timeline = build_timeline(plan, scenario.hand_controller)
+    station = build_station(scenario, bridge, plan.supply, timeline.arm, timeline.finger, LIB)
+    monitor = ContactMonitor(station, timeline, plan)
+    plant = station.plant
+    simulator = Simulator(station.diagram)
+    root = simulator.get_mutable_context()
+    context = plant.GetMyMutableContextFromRoot(root)
+    plant.SetPositions(context, station.arm, fr3.Q_READY)
+
+    def put(block_id, position):
+        plant.SetFreeBodyPose(context, station.blocks[block_id], RigidTransform(position))
+
+    def found(phase):
+        # The plant's contact results are those of its last step (sampled output ports): take one.
+        simulator.AdvanceTo(root.get_time() + plant.time_step())
+        monitor.collisions.clear()
+        monitor.check(root, phase)
+        return {(c.body, c.block_id) for c in monitor.collisions}
+
+    # Column 0 in the hand: a collision unless column 0 is the block being handled.
+    tcp = plant.CalcRelativeTransform(context, plant.world_frame(), plant.GetFrameByName(fr3.TCP_FRAME)).translation()
+    put(0, tcp + [0.0, 0.0, 0.03])
+    hits = found(Phase("transit", 1, 0.0, 1.0))
+    assert hits and {block_id for _, block_id in hits} == {0} and all(body.startswith("fr3_") for body, _ in hits)
+    put(0, tcp + [0.0, 0.0, 0.03])
+    assert not found(Phase("approach", 0, 0.0, 1.0))
+
+    # The bar (block 2, on both columns) pressed into column 1 in the air; set down onto it, it may touch it.
+    put(0, plan.supply[0])
+
+    def bar_into_column():
+        put(2, [0.3, 0.0, 0.2])
+        put(1, [0.3, 0.0, 0.2 - 0.03 / 2 - 0.1 / 2 + 0.002])
+
+    for phase, expected in (("transport", {("carried block 2", 1)}), ("descent", set()), ("retreat", set())):
+        bar_into_column()
+        assert found(Phase(phase, 2, 0.0, 1.0)) == expected, phase
+    bar_into_column()
+    assert found(Phase("transport", 0, 0.0, 1.0)) == set()  # neither block is in the hand

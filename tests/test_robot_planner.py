@@ -11,10 +11,12 @@ from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.robot import fr3_model as fr3
 from stackitup_drake.robot.grasps import MAX_GRASP_WIDTH, candidate_grasps, finger_boxes
 from stackitup_drake.robot.order import BuildabilityError, assembly_order
+from stackitup_drake.robot.placement import SLIDE_CLEARANCE, flanked, side_gaps, slide_offset
 from stackitup_drake.robot.planner import Planner
+from stackitup_drake.robot.planning_scene import build_planning_scene
 from stackitup_drake.robot.scenario import load_scenario
 from stackitup_drake.robot.supply import supply_positions
-from stackitup_drake.robot.trajectories import check_limits
+from stackitup_drake.robot.trajectories import chain, check_limits, plan_segment
 
 LIB = BlockLibrary.default()
 
@@ -26,6 +28,8 @@ def block(i, kind, x, y, z):
 
 BRIDGE = Structure([block(0, "column", -0.05, 0.0, 0.0), block(1, "column", 0.05, 0.0, 0.0),
                     block(2, "bar", 0.0, 0.0, 0.10)])
+# Three 6 cm bricks side by side, touching.
+ROW = Structure([block(0, "block", -0.06, 0.0, 0.0), block(1, "block", 0.0, 0.0, 0.0), block(2, "block", 0.06, 0.0, 0.0)])
 
 
 @cache
@@ -70,6 +74,61 @@ def test_order_puts_supports_first():
     grasps = [candidate_grasps(b.size, -np.pi / 2) for b in BRIDGE.blocks]
     steps = assembly_order(BRIDGE, LIB, grasps, np.array([0.0, 0.45]))
     assert [s.index for s in steps][-1] == 2
+
+
+def test_order_builds_a_row_from_one_end():
+    # Lowering the middle brick last would put it into a slot with no room to slide in.
+    grasps = [candidate_grasps(b.size, -np.pi / 2) for b in ROW.blocks]
+    order = [s.index for s in assembly_order(ROW, LIB, grasps, np.array([0.0, 0.45]))]
+    assert order.index(1) == 1
+
+
+def test_a_block_comes_down_beside_its_touching_neighbours():
+    lo, hi = ROW.lo_hi()
+    gaps = side_gaps(lo, hi)
+    np.testing.assert_allclose(gaps[1, 0, 0], [0.0, np.inf], atol=1e-9)  # brick 0 touches brick 1's low x face
+    assert np.isinf(gaps[1, 0, 1]).all()  # nothing beside it along y
+    grasp = candidate_grasps(ROW.blocks[1].size, -np.pi / 2)[0]  # across y: the fingers are clear of x
+    np.testing.assert_allclose(slide_offset(gaps, lo, hi, 1, [0], grasp), [SLIDE_CLEARANCE, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(slide_offset(gaps, lo, hi, 1, [2], grasp), [-SLIDE_CLEARANCE, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(slide_offset(gaps, lo, hi, 1, [0, 2], grasp), 0.0, atol=1e-9)  # a slot: centred
+    assert flanked(gaps, 1, [0, 2]) and not flanked(gaps, 1, [0]) and not flanked(gaps, 0, [1, 2])
+    np.testing.assert_allclose(slide_offset(gaps, lo, hi, 0, [2], grasp), 0.0)  # not beside it
+
+
+def test_plan_slides_a_block_in_against_its_neighbour():
+    pair = Structure(ROW.blocks[:2])
+    plan = Planner(load_scenario(), LIB, seed=0).plan(pair)
+    first, second = plan.blocks
+    assert [s.name for s in first.segments] == ["transit", "approach", "lift", "transport", "descent", "retreat"]
+    assert [s.name for s in second.segments] == [
+        "transit", "approach", "lift", "transport", "descent", "slide", "retreat"
+    ]
+    # It comes down SLIDE_CLEARANCE away from the first brick and slides in at the same height.
+    away = np.sign(second.goal[0] - first.goal[0])
+    step = second.poses["beside"].translation() - second.poses["place"].translation()
+    np.testing.assert_allclose(step, [away * SLIDE_CLEARANCE, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(second.poses["pre_place"].translation()[:2], second.poses["beside"].translation()[:2])
+    slide = second.segments[5].trajectory
+    np.testing.assert_allclose(slide.value(slide.end_time()).ravel()[:7], second.q["place"][:7], atol=1e-6)
+
+
+def test_chained_segments_follow_each_other_at_rest():
+    scene = build_planning_scene(load_scenario(), [])
+    q0 = np.concatenate([fr3.Q_READY, [0.04, 0.04]])
+    q1, q2 = q0.copy(), q0.copy()
+    q1[0] += 0.4
+    q2[0] += 0.4
+    q2[3] += 0.3
+    a, b = plan_segment(scene, "transit", [q0, q1]), plan_segment(scene, "transit", [q1, q2])
+    both = chain("transit", [a, b])
+    traj = both.trajectory
+    assert both.duration == pytest.approx(a.duration + b.duration)
+    for t, q in ((0.0, q0), (a.duration, q1), (both.duration, q2)):
+        np.testing.assert_allclose(traj.value(t).ravel(), q, atol=1e-6)
+        np.testing.assert_allclose(traj.EvalDerivative(t, 1).ravel(), 0.0, atol=1e-6)
+    v, acc = check_limits(traj)
+    assert v <= 1.0 and acc <= 1.0
 
 
 def test_no_stable_order_is_reported_with_blocks():

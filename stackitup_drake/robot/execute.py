@@ -1,8 +1,9 @@
 """``stackitup execute DIR``: plan, then simulate the FR3 building DIR/structure.json, and judge the result.
 
 Success: every block within 5 mm and 3 degrees of its goal, the finished structure standing (no block
-moves while it stands alone for timeline.SETTLE_TIME), and no contact between the robot and any block
-other than the one it is handling. Writes DIR/execution.json, the exported plan (plan.json,
+moves while it stands alone for timeline.SETTLE_TIME), and no collision (ContactMonitor): no contact
+between the robot and any block other than the one it is handling, nor between the carried block and
+any other before it is set down. Writes DIR/execution.json, the exported plan (plan.json,
 plan_trajectory.csv) and a self-contained Meshcat replay (replay.html).
 """
 
@@ -26,7 +27,7 @@ from stackitup_drake.robot.order import BuildabilityError
 from stackitup_drake.robot.planner import Plan, Planner
 from stackitup_drake.robot.scenario import Scenario, load_scenario
 from stackitup_drake.robot.station import Station, build_station
-from stackitup_drake.robot.timeline import Timeline, build_timeline
+from stackitup_drake.robot.timeline import Phase, Timeline, build_timeline
 from stackitup_drake.stability.sim import DEFAULT_SETTINGS
 
 POSITION_TOL = 0.005  # m
@@ -34,11 +35,15 @@ ANGLE_TOL_DEG = 3.0
 _MONITOR_DT = 0.01  # s between contact checks
 
 
+# Phases in which the handled block is in the hand and should touch nothing (in descent: but its supports).
+_CARRYING = ("lift", "transport", "descent")
+
+
 @dataclass
 class Collision:
     time: float
-    robot_body: str
-    block_id: int
+    body: str  # a robot link, or "carried block N"
+    block_id: int  # the block it touched
     phase: str
 
 
@@ -70,12 +75,15 @@ class ExecutionResult:
         }
 
 
-class _ContactMonitor:
-    """Records contacts between robot bodies and blocks other than the one being handled."""
+class ContactMonitor:
+    """Records the contacts a build should not make: a robot body touching a block other than the one being
+    handled, and the carried block touching another block while it is lifted, carried or lowered (its
+    supports excepted). Contacts are checked every _MONITOR_DT, point and hydroelastic alike."""
 
-    def __init__(self, station: Station, timeline: Timeline):
+    def __init__(self, station: Station, timeline: Timeline, plan: Plan):
         self.station = station
         self.phases = timeline.phases
+        self.supports = {bp.id: set(bp.supports) for bp in plan.blocks}
         plant = station.plant
         self.robot = {int(b.index()): b.name() for b in station.robot_bodies}
         self.block_of = {int(body.index()): bid for bid, body in station.blocks.items()}
@@ -96,7 +104,12 @@ class _ContactMonitor:
         self._next = t + _MONITOR_DT
         while self._phase + 1 < len(self.phases) and self.phases[self._phase].t1 <= t:
             self._phase += 1
-        phase = self.phases[self._phase]
+        self.check(root_context, self.phases[self._phase])
+        return EventStatus.Succeeded()
+
+    def check(self, root_context, phase: Phase) -> None:
+        """Record the contacts at this moment that ``phase`` should not have."""
+        t = round(root_context.get_time(), 3)
         plant = self.station.plant
         results = plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(root_context))
         pairs = [
@@ -106,11 +119,20 @@ class _ContactMonitor:
         for k in range(results.num_hydroelastic_contacts()):
             surface = results.hydroelastic_contact_info(k).contact_surface()
             pairs.append((self.body_of_geometry[surface.id_M()], self.body_of_geometry[surface.id_N()]))
+        held = phase.block_id
         for a, b in pairs:
-            for robot, other in ((a, b), (b, a)):
-                if robot in self.robot and other in self.block_of and self.block_of[other] != phase.block_id:
-                    self.collisions.append(Collision(round(t, 3), self.robot[robot], self.block_of[other], phase.name))
-        return EventStatus.Succeeded()
+            for mine, other in ((a, b), (b, a)):
+                if other not in self.block_of or self.block_of[other] == held:
+                    continue
+                touched = self.block_of[other]
+                if mine in self.robot:
+                    self.collisions.append(Collision(t, self.robot[mine], touched, phase.name))
+                elif (
+                    self.block_of.get(mine) == held
+                    and phase.name in _CARRYING
+                    and not (phase.name == "descent" and touched in self.supports[held])
+                ):
+                    self.collisions.append(Collision(t, f"carried block {held}", touched, phase.name))
 
 
 def simulate_plan(
@@ -125,7 +147,7 @@ def simulate_plan(
     structure = plan.structure
     station = build_station(scenario, structure, plan.supply, timeline.arm, timeline.finger, library, meshcat=meshcat)
     simulator = Simulator(station.diagram)
-    monitor = _ContactMonitor(station, timeline)
+    monitor = ContactMonitor(station, timeline, plan)
     simulator.set_monitor(monitor)
     plant = station.plant
     context = plant.GetMyContextFromRoot(simulator.get_mutable_context())

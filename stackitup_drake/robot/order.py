@@ -5,8 +5,9 @@ there.
 A block can be added once all blocks it rests on are in place, nothing already placed lies above its
 footprint, and one of its grasps leaves both fingers and the hand body ``FINGER_MARGIN`` clear of every
 placed block.
-A depth-first search tries lower blocks first and, on one level, those farther from the robot (the arm
-then never reaches over what it has just built); failed sets of placed blocks are remembered.
+A depth-first search tries lower blocks first; on one level, those that leave no block in a slot between
+placed neighbours (placement.py: it could not slide in), then those farther from the robot (the arm then
+never reaches over what it has just built); failed sets of placed blocks are remembered.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from stackitup_drake.blocks import BlockLibrary, Structure
-from stackitup_drake.robot.grasps import FINGER_MARGIN, Grasp, boxes_overlap, finger_boxes, hand_box
+from stackitup_drake.robot.grasps import Grasp, hand_clear
+from stackitup_drake.robot.placement import flanked, side_gaps
 from stackitup_drake.stability.geometry import CONTACT_TOL, TABLE, support_contacts
 from stackitup_drake.stability.lp import lp_stability
 
@@ -51,7 +53,21 @@ def assembly_order(
     contacts = support_contacts(lo, hi)
     supports = [set(contacts.lower[(contacts.upper == i) & (contacts.lower != TABLE)].tolist()) for i in range(n)]
     distance = np.linalg.norm((lo[:, :2] + hi[:, :2]) / 2 - base_xy, axis=1)
-    preference = sorted(range(n), key=lambda i: (round(lo[i, 2], 3), -distance[i]))
+    gaps = side_gaps(lo, hi)
+
+    def makes_slot(i: int, placed: list[int]) -> bool:
+        """Whether block i goes into a slot, or leaves another block in a new one."""
+        after = [*placed, i]
+        return flanked(gaps, i, placed) or any(
+            flanked(gaps, j, after) and not flanked(gaps, j, placed) for j in range(n) if j not in after
+        )
+
+    def preference(placed: list[int]) -> list[int]:
+        return sorted(
+            (i for i in range(n) if i not in placed),
+            key=lambda i: (round(lo[i, 2], 3), makes_slot(i, placed), -distance[i]),
+        )
+
     failed: set[frozenset[int]] = set()
     expansions = 0
     best: tuple[int, dict[int, str]] = (-1, {})
@@ -65,14 +81,7 @@ def assembly_order(
             above = xy & (hi[p, 2] > lo[i, 2] + CONTACT_TOL)
             if above.any():
                 return None, f"lies under block {structure.blocks[p[above][0]].id}"
-        grasp = None
-        for g in grasps[i]:
-            f_lo, f_hi = finger_boxes(g, (lo[i] + hi[i]) / 2, top=10.0)
-            h_lo, h_hi = hand_box(g, (lo[i] + hi[i]) / 2, top=10.0)
-            f_lo, f_hi = np.vstack([f_lo, h_lo]), np.vstack([f_hi, h_hi])
-            if not placed or not boxes_overlap(f_lo, f_hi, lo[p], hi[p], [FINGER_MARGIN, FINGER_MARGIN, 0.0]).any():
-                grasp = g
-                break
+        grasp = next((g for g in grasps[i] if hand_clear(g, (lo[i] + hi[i]) / 2, lo[placed], hi[placed])), None)
         if grasp is None:
             return None, "no room for the fingers or the hand, grasping across x or y"
         candidate = Structure([structure.blocks[j] for j in [*placed, i]])
@@ -88,9 +97,7 @@ def assembly_order(
         if key in failed or expansions > _MAX_EXPANSIONS:
             return None
         reasons = {}
-        for i in preference:
-            if i in key:
-                continue
+        for i in preference(placed):
             expansions += 1
             grasp, reason = why_not(i, placed)
             if grasp is None:

@@ -2,16 +2,19 @@
 
 Per block, TCP key poses (grasps.Grasp gives the TCP in the block frame):
 pre_grasp (above the block in the supply) -> grasp -> close -> lift -> pre_place (above its goal) ->
+[beside (slid out from the goal, away from the placed blocks it touches: placement.py) ->]
 place (PLACE_DROP above its resting pose) -> release (open) -> retreat (back up to the pre-place height).
 Key poses are solved by IK with minimum-distance constraints in the planning scene of that moment
 (planning_scene.py), the straight moves through IK via-points; every motion between them is a
-KinematicTrajectoryOptimization segment (trajectories.py).
+KinematicTrajectoryOptimization segment (trajectories.py): transit, approach, lift, transport, descent,
+[slide,] retreat.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from itertools import pairwise
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -21,10 +24,11 @@ from stackitup_drake.robot import fr3_model as fr3
 from stackitup_drake.robot.grasps import PLACE_DROP, Grasp, candidate_grasps
 from stackitup_drake.robot.ik import full_q, solve_ik
 from stackitup_drake.robot.order import BuildabilityError, Step, assembly_order
-from stackitup_drake.robot.planning_scene import FixedBox, HeldBox, PlanningScene, build_planning_scene
+from stackitup_drake.robot.placement import side_gaps, slide_offset
+from stackitup_drake.robot.planning_scene import HELD_SHRINK, FixedBox, HeldBox, PlanningScene, build_planning_scene
 from stackitup_drake.robot.scenario import Scenario
 from stackitup_drake.robot.supply import supply_positions
-from stackitup_drake.robot.trajectories import Segment, TrajectoryError, plan_segment
+from stackitup_drake.robot.trajectories import Segment, TrajectoryError, chain, plan_segment
 from stackitup_drake.stability.geometry import TABLE, support_contacts, validate_structure
 from stackitup_drake.stability.lp import lp_stability
 from stackitup_drake.stability.sim import rest_positions
@@ -45,6 +49,7 @@ class BlockPlan:
     grasp: Grasp
     supply: np.ndarray  # block centre at the start
     goal: np.ndarray  # block centre in the structure (resting pose)
+    supports: tuple[int, ...] = ()  # ids of the blocks it is set down on
     poses: dict[str, RigidTransform] = field(default_factory=dict)  # TCP key poses
     q: dict[str, np.ndarray] = field(default_factory=dict)  # their IK solutions (9: arm, fingers)
     segments: list[Segment] = field(default_factory=list)
@@ -179,6 +184,7 @@ class Planner:
         structure, supply, goals = assembly.structure, assembly.supply, assembly.goals
         lo, hi = structure.lo_hi()
         contacts = support_contacts(lo, hi)
+        gaps = side_gaps(lo, hi)
         placed: list[int] = []
         q_now = full_q(fr3.Q_READY, fr3.FINGER_POSITION_UPPER)
         plans = []
@@ -187,7 +193,8 @@ class Planner:
             supports = tuple(
                 structure.blocks[j].id for j in contacts.lower[(contacts.upper == step.index) & (contacts.lower != TABLE)]
             )
-            bp = self._plan_block(structure, step, supply, goals, placed, supports, q_now)
+            offset = slide_offset(gaps, lo, hi, step.index, placed, step.grasp)
+            bp = self._plan_block(structure, step, supply, goals, placed, supports, offset, q_now)
             bp.planning_seconds = time.perf_counter() - t0
             plans.append(bp)
             placed.append(step.index)
@@ -207,14 +214,20 @@ class Planner:
             if i != exclude
         ]
 
-    def _plan_block(self, structure, step: Step, supply, goals, placed, supports, q_prev) -> BlockPlan:
+    def _plan_block(self, structure, step: Step, supply, goals, placed, supports, offset, q_prev) -> BlockPlan:
+        """``offset``: where the block comes down relative to its goal before it slides in (zero: no slide)."""
         i, g = step.index, step.grasp
         block = structure.blocks[i]
-        bp = BlockPlan(block.id, i, g, supply[i], goals[i])
+        bp = BlockPlan(block.id, i, g, supply[i], goals[i], supports)
         still = self._fixed(structure, supply, goals, placed, None)
         pick_scene = build_planning_scene(self.scenario, still, pad_exempt=(block.id,))
         others = [b for b in still if b.id != block.id]
+        # Carried through the air the block keeps its true size; shrunk, it may leave the table and come
+        # down onto its supports right beside the blocks it touches.
         carry_scene = build_planning_scene(self.scenario, others, HeldBox(block.id, block.size, g.X_BT()), supports)
+        shrunk_scene = build_planning_scene(
+            self.scenario, others, HeldBox(block.id, block.size, g.X_BT(), HELD_SHRINK), supports
+        )
         done = self._fixed(structure, supply, goals, [*placed, i], None)
         release_scene = build_planning_scene(self.scenario, done, pad_exempt=(block.id, *supports))
 
@@ -229,6 +242,8 @@ class Planner:
         approach = max(APPROACH, max(neighbours) + CLEARANCE - grasp_pose.translation()[2])
         lift = max(approach, max(neighbours) + CLEARANCE - (supply[i][2] - block.size[2] / 2))
         place_pose = g.X_WT(goals[i] + [0.0, 0.0, PLACE_DROP])
+        beside_pose = g.X_WT(goals[i] + offset + [0.0, 0.0, PLACE_DROP])
+        slides = bool(np.any(offset))
         bottom = goals[i][2] - block.size[2] / 2
         near_tops = [
             goals[j][2] + structure.blocks[j].size[2] / 2
@@ -240,7 +255,8 @@ class Planner:
             "pre_grasp": _raised(grasp_pose, approach),
             "grasp": grasp_pose,
             "lift": _raised(grasp_pose, lift),
-            "pre_place": _raised(place_pose, descent),
+            "pre_place": _raised(beside_pose, descent),
+            **({"beside": beside_pose} if slides else {}),
             "place": place_pose,
             "release": place_pose,
             "retreat": _raised(place_pose, descent),
@@ -250,9 +266,12 @@ class Planner:
         q = bp.q
         q["pre_grasp"] = self._ik(pick_scene, bp, "pre_grasp", opened, seed)
         q["grasp"], approach_via = self._straight(pick_scene, bp, "pre_grasp", "grasp", opened)
-        q["lift"], lift_via = self._straight(carry_scene, bp, "grasp", "lift", held, q_start=full_q(q["grasp"], held))
+        q["lift"], lift_via = self._straight(shrunk_scene, bp, "grasp", "lift", held, q_start=full_q(q["grasp"], held))
         q["pre_place"] = self._ik(carry_scene, bp, "pre_place", held, _seed_towards(self.base_xy, goals[i], g))
-        q["place"], descent_via = self._straight(carry_scene, bp, "pre_place", "place", held)
+        lowered = "beside" if slides else "place"
+        q[lowered], descent_via = self._straight(shrunk_scene, bp, "pre_place", lowered, held)
+        if slides:
+            q["place"], slide_via = self._straight(shrunk_scene, bp, "beside", "place", held)
         q["release"] = self._ik(release_scene, bp, "release", opened, q["place"])
         q["retreat"], retreat_via = self._straight(release_scene, bp, "release", "retreat", opened)
 
@@ -261,9 +280,11 @@ class Planner:
         bp.segments = [
             self._segment(pick_scene, "transit", [q_prev, transit_end], [], block.id),
             self._segment(pick_scene, "approach", approach_via, [bp.poses["pre_grasp"], bp.poses["grasp"]], block.id),
-            self._segment(carry_scene, "lift", lift_via, [bp.poses["grasp"], bp.poses["lift"]], block.id),
+            self._segment(shrunk_scene, "lift", lift_via, [bp.poses["grasp"], bp.poses["lift"]], block.id),
             self._segment(carry_scene, "transport", [full_q(q["lift"], held), q["pre_place"]], [], block.id),
-            self._segment(carry_scene, "descent", descent_via, [bp.poses["pre_place"], bp.poses["place"]], block.id),
+            self._segment(shrunk_scene, "descent", descent_via, [bp.poses["pre_place"], bp.poses[lowered]], block.id),
+            *([self._segment(shrunk_scene, "slide", slide_via, [bp.poses["beside"], bp.poses["place"]], block.id)]
+              if slides else []),
             self._segment(release_scene, "retreat", retreat_via, [bp.poses["release"], bp.poses["retreat"]], block.id),
         ]
         return bp
@@ -296,32 +317,52 @@ class Planner:
         try:
             if line:
                 return plan_segment(scene, name, via, straight=line[0], straight_end=line[1].translation())
-            try:
-                return plan_segment(scene, name, via)
-            except TrajectoryError as exc:
-                error = exc
-            # Seed again through IK via-points straight above both ends at the travel height.
-            for extra, n_ctrl in ((0.0, 16), (0.1, 12), (0.05, 20)):
-                try:
-                    return plan_segment(scene, name, self._over_the_top(scene, via[0], via[-1], extra), control_points=n_ctrl)
-                except TrajectoryError as exc:
-                    error = exc
-            raise error
+            return self._free_segment(scene, name, via[0], via[-1])
         except TrajectoryError as exc:
             who = f"block {block_id}" if block_id is not None else "the return home"
             raise BuildabilityError("no_trajectory", [] if block_id is None else [block_id], f"{who}: {exc}") from None
 
-    def _over_the_top(self, scene: PlanningScene, q0: np.ndarray, q1: np.ndarray, extra: float) -> list[np.ndarray]:
+    def _free_segment(self, scene, name: str, q0: np.ndarray, q1: np.ndarray) -> Segment:
+        """A transfer from ``q0`` to ``q1``, found by the optimiser in one go, else seeded over the top (IK
+        via-points straight above both ends at the travel height), else one piece at a time through those
+        via-points (then also through the ready posture), stopping at each: from a collision-free seed
+        the optimiser still fails now and then (SNOPT: the point cannot be improved), but hardly ever on a
+        short piece whose straight joint path is clear."""
+        try:
+            return plan_segment(scene, name, [q0, q1])
+        except TrajectoryError as exc:
+            error = exc
+        over = self._over_the_top(scene, q0, q1)
+        middle = len(over) // 2
+        via_ready = [*over[:middle], full_q(fr3.Q_READY, q0[7]), *over[middle:]]
+        attempts = [
+            lambda: plan_segment(scene, name, over, control_points=16),
+            lambda: _piecewise(scene, name, over),
+            lambda: _piecewise(scene, name, via_ready),
+        ]
+        for attempt in attempts:
+            try:
+                return attempt()
+            except TrajectoryError as exc:
+                error = exc
+        raise error
+
+    def _over_the_top(self, scene: PlanningScene, q0: np.ndarray, q1: np.ndarray) -> list[np.ndarray]:
         plant, ctx = scene.plant, scene.plant_context
         via = [q0]
         for q in (q0, q1):
             scene.set_q(q)
             X = plant.CalcRelativeTransform(ctx, plant.world_frame(), scene.tcp)
-            up = RigidTransform(X.rotation(), [*X.translation()[:2], max(X.translation()[2], self.travel_height + extra)])
+            up = RigidTransform(X.rotation(), [*X.translation()[:2], max(X.translation()[2], self.travel_height)])
             q_up = solve_ik(scene, up, q[7], q, rng=self.rng)
             if q_up is not None:
                 via.append(q_up)
         return [*via, q1]
+
+
+def _piecewise(scene: PlanningScene, name: str, points: list[np.ndarray]) -> Segment:
+    """One segment through ``points``, stopping at each."""
+    return chain(name, [plan_segment(scene, name, [a, b]) for a, b in pairwise(points)])
 
 
 def _ids(ids) -> str:

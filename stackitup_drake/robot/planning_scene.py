@@ -2,11 +2,12 @@
 in a continuous-time plant whose collision queries the IK and trajectory constraints use.
 
 Blocks that are not being handled are fixed boxes (anchored geometry). The held block is a box welded to
-the TCP, shrunk by ``HELD_SHRINK`` on each side and at its bottom: it may come down right beside a block
-it touches in the structure and onto its supports, which a minimum-distance constraint on its true size
-would forbid. The finger pads are exempt from collision with ``pad_exempt`` blocks (the block being
-grasped, the supports it is set down on) and the table: the room for the fingers is checked exactly in
-grasps.finger_boxes instead.
+the TCP. Carried through the air it keeps its true size; while it leaves the table and is set down it is
+shrunk by ``HELD_SHRINK`` on each side and at its bottom (``HeldBox.shrink``): it may then come down right
+beside a block it touches in the structure and onto its supports, which a minimum-distance constraint on
+its true size would forbid. The finger pads are exempt from collision with ``pad_exempt`` blocks (the
+block being grasped, the supports it is set down on) and the table: the room for the fingers is checked
+exactly in grasps.finger_boxes instead.
 """
 
 from __future__ import annotations
@@ -40,11 +41,13 @@ class FixedBox:
 
 @dataclass(frozen=True)
 class HeldBox:
-    """The block in the hand: its size and the TCP's pose in the block frame (Grasp.X_BT)."""
+    """The block in the hand: its size, the TCP's pose in the block frame (Grasp.X_BT), and how much its
+    collision box is shrunk on each side and at the bottom."""
 
     id: int
     size: np.ndarray
     X_BT: RigidTransform
+    shrink: float = 0.0
 
 
 @dataclass
@@ -109,10 +112,10 @@ def build_planning_scene(
         body = plant.AddRigidBody(
             "held_block", plant.AddModelInstance("held"), SpatialInertia.SolidBoxWithMass(0.1, *held.size)
         )
-        shrunk = np.asarray(held.size) - [2 * HELD_SHRINK, 2 * HELD_SHRINK, HELD_SHRINK]
+        shrunk = np.asarray(held.size) - [2 * held.shrink, 2 * held.shrink, held.shrink]
         # Raised by half the bottom shrink so the top face stays where it is.
         block_geometry[held.id] = plant.RegisterCollisionGeometry(
-            body, RigidTransform([0, 0, HELD_SHRINK / 2]), Box(*shrunk), f"held_block{held.id}", friction
+            body, RigidTransform([0, 0, held.shrink / 2]), Box(*shrunk), f"held_block{held.id}", friction
         )
         plant.WeldFrames(tcp, body.body_frame(), held.X_BT.inverse())
     plant.Finalize()

@@ -2,8 +2,8 @@
 the phases (which block, which motion) that the execution monitor and the export need.
 
 Per block: transit -> open (to the block's opening, above it) -> approach -> close -> lift -> transport
--> descent -> release -> retreat; then home and settle. The fingers move at the scenario's finger speed.
-Closing commands the fingers fully shut: the force clamp (the actuators' effort limit) then squeezes the
+-> descent [-> slide] -> release -> retreat; then home and settle. The fingers move at the scenario's
+finger speed. Closing commands the fingers fully shut: the force clamp (the actuators' effort limit) then squeezes the
 block with the grasp force. Releasing first sets the command back to the fingers' actual position, so
 the squeeze stops at once, then opens them.
 """
@@ -89,17 +89,16 @@ def build_timeline(plan: Plan, hand: HandControllerConfig) -> Timeline:
     b = _Builder(np.array(fr3.Q_READY), finger)
     speed = hand.speed
     for bp in plan.blocks:
-        transit, approach, lift, transport, descent, retreat = bp.segments
         opened, width = bp.grasp.finger_open, bp.grasp.width / 2
-        b.motion("transit", bp.id, transit.trajectory)
-        b.fingers("open", bp.id, [(abs(opened - finger) / speed + 0.05, opened)])
-        b.motion("approach", bp.id, approach.trajectory)
-        b.fingers("close", bp.id, [(opened / speed, 0.0), (SQUEEZE_TIME, 0.0)])
-        b.motion("lift", bp.id, lift.trajectory)
-        b.motion("transport", bp.id, transport.trajectory)
-        b.motion("descent", bp.id, descent.trajectory)
-        b.fingers("release", bp.id, [(0.01, width), ((opened - width) / speed, opened), (RELEASE_PAUSE, opened)])
-        b.motion("retreat", bp.id, retreat.trajectory)
+        for segment in bp.segments:
+            if segment.name == "approach":
+                b.fingers("open", bp.id, [(abs(opened - finger) / speed + 0.05, opened)])
+            elif segment.name == "retreat":
+                ramp = (opened - width) / speed
+                b.fingers("release", bp.id, [(0.01, width), (ramp, opened), (RELEASE_PAUSE, opened)])
+            b.motion(segment.name, bp.id, segment.trajectory)
+            if segment.name == "approach":
+                b.fingers("close", bp.id, [(opened / speed, 0.0), (SQUEEZE_TIME, 0.0)])
         finger = opened
     b.motion("home", None, plan.home.trajectory)
     b.fingers("settle", None, [(SETTLE_TIME, finger)])

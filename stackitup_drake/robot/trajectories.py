@@ -2,9 +2,11 @@
 path length), within the FR3's position, velocity and acceleration limits and free of collisions.
 
 Each segment starts and ends at rest at IK solutions and is seeded with the piecewise-linear path through
-IK via-points. A *free* segment (a transfer above the scene) keeps every sampled configuration at least
-``MIN_DISTANCE`` from the scene; a *straight* segment (the vertical approach, lift, descent and retreat)
-also keeps the TCP on the vertical line between its ends, with the orientation fixed.
+IK via-points. A *straight* segment (the vertical approach, lift, descent and retreat, the sideways slide)
+keeps the TCP on the line between its ends, with the orientation fixed, and every sampled configuration at
+least ``MIN_DISTANCE`` from the scene. A *free* segment (a transfer above the scene) keeps
+``FREE_CLEARANCE`` instead, but near its ends: the arm lags its reference by up to 4 mrad (3 mm at the
+hand) when it moves fast, and a carried block that passed 2 mm over a placed one knocked it down.
 
 As in the manipulation course, the problem is solved first without the collision constraints and then
 again with them, starting from the first solution; the result is checked densely afterwards.
@@ -15,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import BsplineBasis, RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import (
     MinimumDistanceLowerBoundConstraint,
     OrientationConstraint,
@@ -23,7 +25,6 @@ from pydrake.multibody.inverse_kinematics import (
 )
 from pydrake.planning import KinematicTrajectoryOptimization
 from pydrake.solvers import SnoptSolver, SolverOptions
-from pydrake.math import BsplineBasis
 from pydrake.trajectories import BsplineTrajectory
 
 from stackitup_drake.robot import fr3_model as fr3
@@ -33,6 +34,8 @@ VELOCITY_SCALE = 0.5  # of the FR3's joint velocity limits
 ACCELERATION_SCALE = 0.3  # of its 10 rad/s^2: gentle enough to carry a block held by friction
 STRAIGHT_SPEED = 0.15  # m/s: a straight segment lasts at least 1.5 x its length / STRAIGHT_SPEED
 MIN_DISTANCE = 0.002  # m
+FREE_CLEARANCE = 0.01  # m, kept by free segments between their first and last FREE_ENDS
+FREE_ENDS = 0.1  # of a free segment's duration at each end, where it moves slowly and keeps MIN_DISTANCE
 LINE_TOL = 0.0005  # m, how far the TCP may leave the straight line (neighbours may be 0.1 mm away)
 _FREE_CONTROL_POINTS = 10
 _STRAIGHT_CONTROL_POINTS = 8
@@ -85,9 +88,11 @@ def plan_segment(
     straight: RigidTransform | None = None,
     straight_end: np.ndarray | None = None,
     control_points: int | None = None,
+    clearance: float | None = None,
 ) -> Segment:
     """A trajectory through the IK via-points ``via`` (first and last are the fixed ends). For a straight
-    segment, ``straight`` is the TCP pose at the start and ``straight_end`` the TCP position at the end."""
+    segment, ``straight`` is the TCP pose at the start and ``straight_end`` the TCP position at the end.
+    ``clearance`` overrides the distance a free segment keeps from the scene away from its ends."""
     plant, ctx = scene.plant, scene.plant_context
     q0, q1 = np.asarray(via[0]), np.asarray(via[-1])
     fingers = q0[7:]
@@ -100,6 +105,11 @@ def plan_segment(
     if straight is not None:
         length = float(np.linalg.norm(straight_end - straight.translation()))
         min_duration = max(min_duration, 1.5 * length / STRAIGHT_SPEED)
+    samples = np.linspace(0, 1, n_samples)[1:-1]
+    far = FREE_CLEARANCE if clearance is None else clearance
+    distances = [
+        MIN_DISTANCE if straight is not None or s < FREE_ENDS or s > 1 - FREE_ENDS else far for s in samples
+    ]
 
     def problem(with_collision: bool, guess: BsplineTrajectory | None, acceleration: bool = True):
         trajopt = KinematicTrajectoryOptimization(nq, n_ctrl, spline_order=4)
@@ -134,9 +144,9 @@ def plan_segment(
                     s,
                 )
         if with_collision:
-            constraint = MinimumDistanceLowerBoundConstraint(plant, MIN_DISTANCE, ctx, None, 0.01)
-            for s in np.linspace(0, 1, n_samples)[1:-1]:
-                trajopt.AddPathPositionConstraint(constraint, s)
+            constraints = {d: MinimumDistanceLowerBoundConstraint(plant, d, ctx, None, 0.01) for d in set(distances)}
+            for s, d in zip(samples, distances):
+                trajopt.AddPathPositionConstraint(constraints[d], s)
         if guess is None:
             guess = BsplineTrajectory(trajopt.basis(), _seed_path(via, n_ctrl))
             # The basis is on [0, 1]; the duration guess follows from the joint speed.
@@ -155,7 +165,7 @@ def plan_segment(
     else:
         raise TrajectoryError(f"{name}: trajectory optimisation failed ({result.get_solution_result().name})")
     first = retime(trajopt.ReconstructTrajectory(result))
-    if _collision_free(scene, first):
+    if _clear(scene, first, far if straight is None else MIN_DISTANCE):
         return Segment(name, first)
     # Collision constraints: from the first solution, else from the seed through the via-points. SNOPT
     # often fails with both the collision and the (nonconvex) acceleration constraints; then the
@@ -164,7 +174,7 @@ def plan_segment(
         trajopt, result = problem(True, guess, acceleration)
         if result.is_success():
             traj = retime(trajopt.ReconstructTrajectory(result))
-            if _collision_free(scene, traj):
+            if _clear(scene, traj, far if straight is None else MIN_DISTANCE):
                 return Segment(name, traj)
     raise TrajectoryError(f"{name}: no collision-free trajectory ({result.get_solution_result().name})")
 
@@ -182,10 +192,28 @@ def retime(traj: BsplineTrajectory) -> BsplineTrajectory:
     return BsplineTrajectory(BsplineBasis(basis.order(), knots), traj.control_points())
 
 
-def _collision_free(scene: PlanningScene, traj: BsplineTrajectory) -> bool:
-    """Dense check between the constrained samples: no unfiltered pair touches."""
-    times = np.linspace(traj.start_time(), traj.end_time(), _CHECK_SAMPLES)
-    return all(scene.min_distance(traj.value(t).ravel(), limit=MIN_DISTANCE) > 0.0 for t in times)
+def _clear(scene: PlanningScene, traj: BsplineTrajectory, clearance: float) -> bool:
+    """Dense check between the constrained samples: no unfiltered pair touches, and away from the ends
+    (FREE_ENDS) none comes closer than ``clearance`` less the MIN_DISTANCE the samples in between may lose."""
+    t0, t1 = traj.start_time(), traj.end_time()
+    for t in np.linspace(t0, t1, _CHECK_SAMPLES):
+        s = (t - t0) / (t1 - t0)
+        need = clearance - MIN_DISTANCE if FREE_ENDS <= s <= 1 - FREE_ENDS else 0.0
+        if scene.min_distance(traj.value(t).ravel(), limit=need + MIN_DISTANCE) <= need:
+            return False
+    return True
+
+
+def chain(name: str, segments: list[Segment]) -> Segment:
+    """One segment following ``segments`` (each ends at rest where the next starts) one after the other."""
+    order = segments[0].trajectory.basis().order()
+    knots, points, t = [], [], 0.0
+    for seg in segments:
+        traj = seg.trajectory
+        knots += [t + k - traj.start_time() for k in traj.basis().knots()[: None if seg is segments[-1] else -order]]
+        points += traj.control_points()
+        t += seg.duration
+    return Segment(name, BsplineTrajectory(BsplineBasis(order, knots), points))
 
 
 def check_limits(traj: BsplineTrajectory, velocity=None, acceleration=None, samples: int = 200) -> tuple[float, float]:
