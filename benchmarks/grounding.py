@@ -1,6 +1,6 @@
 """Composed grounding of whole relation graphs, three ways, and how its time grows with the graph.
 
-    python benchmarks/grounding.py [--n 200] [--candidates 16] [--seed 0] [--timing-only]
+    python benchmarks/grounding.py [--n 200] [--candidates 16] [--seed 0] [--timing-only] [--weights DIR]
 
 Graphs: the full relation graphs (all 34 relation types the classifiers find) of random verified-stable
 structures of 5 to 20 blocks from the generator (seeds not used for training: 10_000_000 + k). For each,
@@ -35,20 +35,29 @@ SEED_BASE = 10_000_000
 
 
 def _best(graph, sizes, library, candidates_positions):
+    """(stable, satisfaction, structure) of the best candidate: stable first, then most relations."""
     best = None
     for positions in candidates_positions:
         s = Structure([Block(b.id, b.type, sizes[k], positions[k]) for k, b in enumerate(graph.blocks)])
         sat = relation_satisfaction(s, graph.relations)
         stable = lp_stability(s, library, validate=False).stable
-        if best is None or (stable, sat) > best:
-            best = (stable, sat)
+        if best is None or (stable, sat) > best[:2]:
+            best = (stable, sat, s)
     return best
+
+
+def _tally_by_type(tally: dict, graph, structure) -> None:
+    """Add each relation instance of ``graph`` to tally[type] = [held, total] for ``structure``."""
+    for r in graph.relations:
+        held, total = tally.setdefault(r.type, [0, 0])
+        tally[r.type] = [held + relation_satisfaction(structure, [r]), total + 1]
 
 
 def quality(args, library, models) -> None:
     gen = StructureGenerator(library, GeneratorConfig(min_blocks=5, max_blocks=20))
     rows = {"raw composed samples": [], "samples + refinement": [], "refinement alone (random poses)": []}
     rng = np.random.default_rng(args.seed)
+    by_type: dict[str, list] = {}
     for k in tqdm(range(args.n), desc="graphs"):
         structure = gen.generate(SEED_BASE + args.seed * 100_000 + k)
         graph = graph_from_structure(structure)
@@ -62,6 +71,7 @@ def quality(args, library, models) -> None:
                   for _ in range(args.candidates)]
         rows["raw composed samples"].append(_best(graph, sizes, library, samples))
         rows["samples + refinement"].append(_best(graph, sizes, library, refined))
+        _tally_by_type(by_type, graph, rows["samples + refinement"][-1][2])
         rows["refinement alone (random poses)"].append(_best(graph, sizes, library, random))
     print(f"\n{args.n} graphs of 5-20 blocks, best of K = {args.candidates} candidates each")
     print(f"{'':34s}{'relations satisfied':>22s}{'stable (fast judge)':>22s}")
@@ -69,6 +79,9 @@ def quality(args, library, models) -> None:
         stable = np.mean([v[0] for v in vals]) * 100
         sat = np.mean([v[1] for v in vals]) * 100
         print(f"{name:34s}{sat:21.1f}%{stable:21.1f}%")
+    print("\nsamples + refinement, by relation type (worst first):")
+    for rel, (held, total) in sorted(by_type.items(), key=lambda kv: kv[1][0] / kv[1][1]):
+        print(f"  {rel:36s}{100 * held / total:6.1f}% of {total}")
 
 
 def timing(args, library, models) -> None:
@@ -103,10 +116,11 @@ def main() -> None:
     ap.add_argument("--timing-graphs", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--timing-only", action="store_true")
+    ap.add_argument("--weights", help="trained models folder (default: the package's)")
     args = ap.parse_args()
     torch.set_num_threads(1)  # many small batches: one thread is fastest
     library = BlockLibrary.default()
-    models = RelationModels()
+    models = RelationModels(args.weights)
     if not args.timing_only:
         quality(args, library, models)
     timing(args, library, models)

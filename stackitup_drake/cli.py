@@ -274,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--work-dir; finished weights go to --out (default: the package's weights folder).",
     )
     p.add_argument("--relations", nargs="+", metavar="RELATION", help="only these relations (default: all)")
-    p.add_argument("--steps", type=int, default=20000, help="optimiser steps per model (default 20000)")
+    p.add_argument("--steps", type=int, default=6000, help="optimiser steps per model (default 6000, as the shipped models)")
     p.add_argument("--batch-size", type=int, default=256)
     p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
     p.add_argument("--seed", type=int, default=0)

@@ -5,8 +5,9 @@ Given sampled centroids and the relation graph, find the nearest positions (L1) 
 - every relation of the graph holds with a margin inside its classifier's tolerances (supported blocks
   touch exactly, touching faces meet, aligned edges coincide, rows are evenly spaced, ...);
 - each supported block's centre of mass lies over its supports with a safety margin;
-- no two blocks interpenetrate: pairs side by side in the sample are kept apart along the axis and on
-  the side that separates them most in the sample;
+- no two blocks interpenetrate: pairs side by side are kept apart along the axis and on the side the
+  graph's relations say (left-of, touching-along-y, ...), else on the side that separates them most in
+  the sample; a pair where one rests on the other (directly or not) is left to the support contacts;
 - every block lies inside the workspace and rests on the table or on its supports.
 
 The sample fixes the discrete choices (which side, which axis, which edges align); the LP fixes the
@@ -76,6 +77,7 @@ class _Problem:
         self.extra = 0  # extra variables (row spacings), after the 3N centroids
         self.com_weight = SLACK_WEIGHT
         self.hidden_rows: set[int] = set()
+        self.loads: dict[int, list[int]] = {}  # block -> itself and every block resting on it (see _loads)
 
     def c(self, i: int, a: int) -> _Expr:
         return _Expr({3 * i + a: 1.0})
@@ -140,16 +142,27 @@ class _Problem:
         key = which or min(options, key=lambda k: abs(options[k][1]))
         self.eq(options[key][0])
 
+    def load_centre(self, i: int, a: int) -> _Expr:
+        """Centre of mass along a of i and everything the graph rests on it (uniform density)."""
+        load = self.loads.get(i, [i])
+        volume = np.prod(self.s[load], axis=1)
+        out = _Expr()
+        for k, w in zip(load, volume / volume.sum()):
+            out = out + self.c(k, a) * float(w)
+        return out
+
     def com_over(self, i: int, supports: list[int]) -> None:
-        """i's centre over the supports' extent (the extreme supports of the sample), with a margin; at the
-        full weight when a support is hidden (free to move, and there to hold i)."""
+        """The centre of mass of i and its load over the supports' extent (the extreme supports of the
+        sample), with a margin; at the full weight when a support is hidden (free to move, and there to
+        hold i)."""
         weight = SLACK_WEIGHT if any(j in self.hidden_rows for j in supports) else self.com_weight
         for a in (X, Y):
             left = min(supports, key=lambda j: self.p[j, a] - self.s[j, a] / 2)
             right = max(supports, key=lambda j: self.p[j, a] + self.s[j, a] / 2)
             margin = min(COM_MARGIN, 0.3 * min(self.s[left, a], self.s[right, a]))
-            self.ge(self.c(i, a) - self.lo(left, a) - margin, weight)
-            self.le(self.c(i, a) - self.hi(right, a) + margin, weight)
+            centre = self.load_centre(i, a)
+            self.ge(centre - self.lo(left, a) - margin, weight)
+            self.le(centre - self.hi(right, a) + margin, weight)
 
     def sides(self, i: int, j: int) -> tuple[int, int, int]:
         """(axis, first, second): the axis and order along which the sample separates i and j most."""
@@ -329,6 +342,9 @@ def refine(
         if r.base:
             for t in r.top:
                 supported.setdefault(index[t], []).extend(index[b] for b in r.base)
+    P.loads = _loads(supported, n)
+    for r in relations:
+        args = [index[a] for a in r.args if a != TABLE]
         if TABLE in r.args:
             _table_relation(P, r.type, args[0])
         elif r.base or r.top:
@@ -352,19 +368,56 @@ def refine(
             P.le(P.hi(i, a) - WORKSPACE_HI[a], soft=False)
     related = {tuple(sorted((index[a], index[b]))) for r in relations for a in r.args for b in r.args
                if a != TABLE and b != TABLE and a != b}
+    implied = _implied_sides(relations, index)
     for i in range(n):
         for j in range(i + 1, n):
+            if j in P.loads[i] or i in P.loads[j]:
+                continue  # one rests on the other, directly or through others: the support contacts part them
             z_overlap = min(sample[i, Z] + sizes[i, Z] / 2, sample[j, Z] + sizes[j, Z] / 2) - max(
                 sample[i, Z] - sizes[i, Z] / 2, sample[j, Z] - sizes[j, Z] / 2)
             if z_overlap <= 0 and (i, j) not in related:
                 continue
-            axis, first, second = P.sides(i, j)
-            if axis == Z and (i in supported.get(j, []) or j in supported.get(i, [])):
-                continue  # a support contact: already an equality
+            axis, first, second = implied.get((i, j)) or P.sides(i, j)
             P.ge(P.gap(first, second, axis), soft=axis == Z)
     target = sample if target_m is None else np.asarray(target_m, dtype=float)
     solution = _solve(P, target)
     return _settle(solution, sizes, keep=set(hover))
+
+
+def _loads(supported: dict[int, list[int]], n: int) -> dict[int, list[int]]:
+    """Block -> itself and every block the graph rests on it, directly or through others."""
+    above: dict[int, set[int]] = {i: set() for i in range(n)}
+    for upper, supports in supported.items():
+        for lower in supports:
+            above[lower].add(upper)
+    loads = {}
+    for i in range(n):
+        seen, stack = {i}, [i]
+        while stack:
+            for j in above[stack.pop()] - seen:
+                seen.add(j)
+                stack.append(j)
+        loads[i] = sorted(seen)
+    return loads
+
+
+# Pair relations that say on which side of i block j lies: (axis, i first). Where the graph says it, the
+# sample does not get to choose: a sample that has the pair the other way round would otherwise have the
+# hard no-interpenetration row contradict the relation.
+_SIDE_OF = {
+    "left-of": X, "near-along-x": X, "horizontal-aligned": X, "touching-along-x": X,
+    "front-of": Y, "near-along-y": Y, "depth-aligned": Y, "touching-along-y": Y,
+}
+
+
+def _implied_sides(relations: list, index: dict) -> dict[tuple[int, int], tuple[int, int, int]]:
+    """(i, j) with i < j -> (axis, first, second) for the pairs whose separation the graph fixes."""
+    out: dict[tuple[int, int], tuple[int, int, int]] = {}
+    for r in relations:
+        if r.type in _SIDE_OF and TABLE not in r.args:
+            i, j = index[r.args[0]], index[r.args[1]]
+            out.setdefault((min(i, j), max(i, j)), (_SIDE_OF[r.type], i, j))
+    return out
 
 
 def _solve(P: _Problem, sample: np.ndarray) -> np.ndarray:
