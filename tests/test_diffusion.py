@@ -97,7 +97,8 @@ def test_stacked_composite_estimate_equals_one_model_call_per_instance():
     sizes = normalise_sizes(torch.tensor([[0.05, 0.05, 0.05], [0.03, 0.03, 0.1], [0.12, 0.03, 0.03]] * 2))
     k, levels = 3, _levels(5)
     batches = _batches(models, instances)
-    composite = CompositeEps(batches, sizes, k, levels)
+    composite = CompositeEps(batches, sizes, k, levels, dtype=torch.float32)
+    fast = CompositeEps(batches, sizes, k, levels)  # bfloat16 where the CPU has it
     x = torch.randn((k, 6, 3), generator=torch.Generator().manual_seed(0))
     with torch.no_grad():
         for t in levels[::2]:
@@ -111,3 +112,4 @@ def test_stacked_composite_estimate_equals_one_model_call_per_instance():
             expected = total / count.clamp(min=1)[None, :, None]
             expected[:, 5] = 0.3 * x[:, 5]
             assert torch.allclose(composite(x, t, 0.3), expected, atol=1e-4)
+            assert (fast(x, t, 0.3) - expected).norm() <= 0.02 * expected.norm()

@@ -76,11 +76,16 @@ def test_order_puts_supports_first():
     assert [s.index for s in steps][-1] == 2
 
 
-def test_order_builds_a_row_from_one_end():
-    # Lowering the middle brick last would put it into a slot with no room to slide in.
-    grasps = [candidate_grasps(b.size, -np.pi / 2) for b in ROW.blocks]
-    order = [s.index for s in assembly_order(ROW, LIB, grasps, np.array([0.0, 0.45]))]
-    assert order.index(1) == 1
+def test_order_puts_no_block_into_a_slot():
+    # Four tall blocks touching in a row (a generator structure): placing both ends first leaves a slot.
+    row = Structure([block(i, "tall", x, 0.0, 0.0) for i, x in enumerate((-0.06, -0.02, 0.02, 0.06))])
+    lo, hi = row.lo_hi()
+    gaps = side_gaps(lo, hi)
+    for structure in (ROW, row):
+        grasps = [candidate_grasps(b.size, -np.pi / 2) for b in structure.blocks]
+        order = [s.index for s in assembly_order(structure, LIB, grasps, np.array([0.0, 0.45]))]
+        assert not any(flanked(side_gaps(*structure.lo_hi()), i, order[:k]) for k, i in enumerate(order)), order
+    assert flanked(gaps, 1, [0, 2]) and not flanked(gaps, 1, [0, 3])
 
 
 def test_a_block_comes_down_beside_its_touching_neighbours():

@@ -11,10 +11,16 @@ arithmetic. :class:`CompositeEps` computes the same numbers with far fewer calls
 
 Transformers run one model at a time (their fused encoder kernel is already efficient), with the same
 precomputed tokens.
+
+Where the CPU multiplies bfloat16 matrices natively (AMX or AVX512-BF16), the per-step layers run in
+bfloat16 with float32 accumulation: 4-6x faster products for the stacked MLPs, 1.4x for the small
+transformers, and estimates within about 1 % of float32, far below the models' own error. Elsewhere
+everything stays float32.
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import torch
@@ -33,6 +39,12 @@ class InstanceBatch:
     tiers: torch.Tensor  # (R, A) long
 
 
+def fast_dtype() -> torch.dtype:
+    """bfloat16 where the CPU has native bfloat16 matrix units, else float32."""
+    native = torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported()
+    return torch.bfloat16 if native else torch.float32
+
+
 def _linears(seq: nn.Sequential) -> list[nn.Linear]:
     return [m for m in seq if isinstance(m, nn.Linear)]
 
@@ -40,7 +52,8 @@ def _linears(seq: nn.Sequential) -> list[nn.Linear]:
 class _MLPGroup:
     """MLP denoisers of one arity and size, stacked: G models, each over its own R_g instances x K candidates."""
 
-    def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, levels: list[int]):
+    def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, levels: list[int],
+                 dtype: torch.dtype = torch.float32):
         self.batches = batches
         self.k = k
         models = [b.model for b in batches]
@@ -78,22 +91,25 @@ class _MLPGroup:
         const_term = torch.bmm(const.reshape(g, self.rows, arity * h), self.w1)  # (G, rows, 4h)
         time = torch.stack([m.time_encoder(torch.tensor(levels)) for m in models])  # (G, L, h)
         time_term = torch.bmm(time, w1_time.transpose(1, 2)) + stack(0, "bias")[:, None]  # (G, L, 4h)
-        self.bias1 = {t: const_term + time_term[:, j][:, None] for j, t in enumerate(levels)}
-        self.rest = [(stack(i, "weight").transpose(1, 2), stack(i, "bias")[:, None]) for i in (1, 2, 3)]
-        self.arity, self.h = arity, h
+        self.bias1 = {t: (const_term + time_term[:, j][:, None]).to(dtype) for j, t in enumerate(levels)}
+        self.rest = [(stack(i, "weight").transpose(1, 2).to(dtype), stack(i, "bias")[:, None].to(dtype))
+                     for i in (1, 2, 3)]
+        self.p1_w, self.p1_b, self.p2_w, self.p2_b, self.w1 = (
+            v.to(dtype) for v in (self.p1_w, self.p1_b, self.p2_w, self.p2_b, self.w1))
+        self.arity, self.h, self.dtype = arity, h, dtype
 
     def __call__(self, x: torch.Tensor, t: int) -> torch.Tensor:
         """(G, rows, A, 3) noise estimates for candidate poses x (K, N, 3) at level t."""
         g = len(self.batches)
         cand = self.candidate
         poses = x[cand[..., None].expand_as(self.index), self.index]  # (G, rows, A, 3)
-        flat = poses.reshape(g, self.rows * self.arity, 3)
+        flat = poses.reshape(g, self.rows * self.arity, 3).to(self.dtype)
         tokens = torch.baddbmm(self.p1_b, flat, self.p1_w)
         tokens = torch.baddbmm(self.p2_b, nn.functional.silu(tokens), self.p2_w)
         hidden = torch.baddbmm(self.bias1[t], tokens.reshape(g, self.rows, self.arity * self.h), self.w1)
         for w, b in self.rest:
             hidden = torch.baddbmm(b, nn.functional.silu(hidden), w)
-        return hidden.reshape(g, self.rows, self.arity, 3) * self.mask[..., None]
+        return hidden.float().reshape(g, self.rows, self.arity, 3) * self.mask[..., None]
 
     def accumulate(self, eps: torch.Tensor, total: torch.Tensor, count: torch.Tensor) -> None:
         """Add each real instance's estimate to its blocks' totals (K, N, 3) and counts (N,)."""
@@ -108,25 +124,34 @@ class _MLPGroup:
 class _Transformer:
     """One transformer denoiser over its instances x K candidates, with the constant tokens precomputed."""
 
-    def __init__(self, batch: InstanceBatch, sizes: torch.Tensor, k: int, levels: list[int]):
+    def __init__(self, batch: InstanceBatch, sizes: torch.Tensor, k: int, levels: list[int],
+                 dtype: torch.dtype = torch.float32):
         model = batch.model
+        # Trailing padding slots change nothing for the real tokens (they are masked out of attention):
+        # cut them to the longest instance.
+        longest = int(batch.mask.sum(dim=1).max())
+        batch = InstanceBatch(model, batch.index[:, :longest], batch.mask[:, :longest], batch.tiers[:, :longest])
         self.batch, self.model, self.k = batch, model, k
         r, a = batch.index.shape
         const = model.shape_encoder(sizes[batch.index])
         if model.tier_embedding is not None:
             const = const + model.tier_embedding(batch.tiers)
         const = const + model.slot_embedding(torch.arange(a))[None]
-        self.const = const.repeat(k, 1, 1)  # (K*R, A, h)
+        self.const = const.repeat(k, 1, 1).to(dtype)  # (K*R, A, h)
         self.padding = ~batch.mask.repeat(k, 1)
-        time = model.time_encoder(torch.tensor(levels))
+        time = model.time_encoder(torch.tensor(levels)).to(dtype)
         self.time = {t: time[j] for j, t in enumerate(levels)}
+        # The per-step layers, in the arithmetic asked for (copies: the shared model stays float32).
+        self.pose_encoder, self.backbone, self.head = (
+            copy.deepcopy(m).to(dtype) for m in (model.pose_encoder, model.backbone, model.head))
+        self.dtype = dtype
 
     def __call__(self, x: torch.Tensor, t: int) -> torch.Tensor:
         r, a = self.batch.index.shape
-        poses = x[:, self.batch.index].reshape(self.k * r, a, 3)
-        tokens = self.const + self.model.pose_encoder(poses) + self.time[t]
-        out = self.model.head(self.model.backbone(tokens, src_key_padding_mask=self.padding))
-        return out.reshape(self.k, r, a, 3)
+        poses = x[:, self.batch.index].reshape(self.k * r, a, 3).to(self.dtype)
+        tokens = self.const + self.pose_encoder(poses) + self.time[t]
+        out = self.head(self.backbone(tokens, src_key_padding_mask=self.padding))
+        return out.float().reshape(self.k, r, a, 3)
 
     def accumulate(self, eps: torch.Tensor, total: torch.Tensor, count: torch.Tensor) -> None:
         b = self.batch
@@ -137,10 +162,13 @@ class _Transformer:
 
 class CompositeEps:
     """eps(x, t) for K candidate structures: per block, the mean estimate over its relation instances;
-    blocks in no relation get the estimate of a standard normal prior (sigma_t x)."""
+    blocks in no relation get the estimate of a standard normal prior (sigma_t x). ``dtype`` is the stacked
+    MLPs' arithmetic (default: :func:`fast_dtype`)."""
 
     @torch.no_grad()
-    def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, levels: list[int]):
+    def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, levels: list[int],
+                 dtype: torch.dtype | None = None):
+        dtype = dtype or fast_dtype()
         self.parts: list[_MLPGroup | _Transformer] = []
         groups: dict[tuple[int, int, int], list[InstanceBatch]] = {}
         for b in batches:
@@ -150,8 +178,8 @@ class CompositeEps:
                 bucket = (len(b.index) - 1).bit_length()
                 groups.setdefault((b.model.spec.arity, b.model.spec.hidden, bucket), []).append(b)
             else:
-                self.parts.append(_Transformer(b, sizes, k, levels))
-        self.parts += [_MLPGroup(group, sizes, k, levels) for group in groups.values()]
+                self.parts.append(_Transformer(b, sizes, k, levels, dtype))
+        self.parts += [_MLPGroup(group, sizes, k, levels, dtype) for group in groups.values()]
         self.n = len(sizes)
 
     @torch.no_grad()

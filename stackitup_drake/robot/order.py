@@ -5,9 +5,11 @@ there.
 A block can be added once all blocks it rests on are in place, nothing already placed lies above its
 footprint, and one of its grasps leaves both fingers and the hand body ``FINGER_MARGIN`` clear of every
 placed block.
-A depth-first search tries lower blocks first; on one level, those that leave no block in a slot between
-placed neighbours (placement.py: it could not slide in), then those farther from the robot (the arm then
-never reaches over what it has just built); failed sets of placed blocks are remembered.
+A block should not go into a slot between placed neighbours (placement.py: it could not slide in); only
+where no order avoids that is one allowed.
+A depth-first search tries lower blocks first; on one level, those that leave no block in a slot, then
+those farther from the robot (the arm then never reaches over what it has just built); failed sets of
+placed blocks are remembered.
 """
 
 from __future__ import annotations
@@ -72,7 +74,7 @@ def assembly_order(
     expansions = 0
     best: tuple[int, dict[int, str]] = (-1, {})
 
-    def why_not(i: int, placed: list[int]) -> tuple[Grasp | None, str]:
+    def why_not(i: int, placed: list[int], slots: bool) -> tuple[Grasp | None, str]:
         if not supports[i] <= set(placed):
             return None, f"rests on {', '.join(str(structure.blocks[j].id) for j in sorted(supports[i] - set(placed)))}"
         if placed:
@@ -84,12 +86,14 @@ def assembly_order(
         grasp = next((g for g in grasps[i] if hand_clear(g, (lo[i] + hi[i]) / 2, lo[placed], hi[placed])), None)
         if grasp is None:
             return None, "no room for the fingers or the hand, grasping across x or y"
+        if not slots and flanked(gaps, i, placed):
+            return None, "it would go into a slot between placed blocks"
         candidate = Structure([structure.blocks[j] for j in [*placed, i]])
         if not lp_stability(candidate, library, validate=False).stable:
             return None, "the structure would fall (fast judge)"
         return grasp, ""
 
-    def search(placed: list[int], steps: list[Step]) -> list[Step] | None:
+    def search(placed: list[int], steps: list[Step], slots: bool) -> list[Step] | None:
         nonlocal expansions, best
         if len(placed) == n:
             return steps
@@ -99,11 +103,11 @@ def assembly_order(
         reasons = {}
         for i in preference(placed):
             expansions += 1
-            grasp, reason = why_not(i, placed)
+            grasp, reason = why_not(i, placed, slots)
             if grasp is None:
                 reasons[i] = reason
                 continue
-            found = search([*placed, i], [*steps, Step(i, grasp)])
+            found = search([*placed, i], [*steps, Step(i, grasp)], slots)
             if found is not None:
                 return found
         if len(placed) > best[0]:
@@ -111,7 +115,11 @@ def assembly_order(
         failed.add(key)
         return None
 
-    steps = search([], [])
+    steps = search([], [], slots=False)
+    if steps is None:
+        failed.clear()
+        expansions, best = 0, (-1, {})
+        steps = search([], [], slots=True)
     if steps is None:
         n_placed, reasons = best
         detail = "; ".join(f"block {structure.blocks[i].id}: {r}" for i, r in sorted(reasons.items())[:5])

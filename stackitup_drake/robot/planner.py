@@ -40,6 +40,9 @@ VIA_STEP = 0.02  # m between IK via-points of a straight move
 TRAVEL_HEIGHT = 0.3  # m, at least, for the TCP of detours over the top (raised above the structure's top)
 NEARBY = 0.12  # m: placed blocks this close (xy) to a goal set the pre-place height
 SUPPLY_NEARBY = 0.25  # m: supply blocks this close (centre to centre) set the approach and lift heights
+# Control points tried in turn for a straight segment: SNOPT now and then runs out of iterations on one
+# number and not on the next (an 8 cm approach: 8 and 12 failed, 5-7, 9-11 not).
+STRAIGHT_CONTROL_POINTS = (8, 6, 10)
 
 
 @dataclass
@@ -316,7 +319,7 @@ class Planner:
     def _segment(self, scene, name: str, via, line: list[RigidTransform], block_id: int | None = None) -> Segment:
         try:
             if line:
-                return plan_segment(scene, name, via, straight=line[0], straight_end=line[1].translation())
+                return _straight_segment(scene, name, via, line[0], line[1])
             return self._free_segment(scene, name, via[0], via[-1])
         except TrajectoryError as exc:
             who = f"block {block_id}" if block_id is not None else "the return home"
@@ -358,6 +361,16 @@ class Planner:
             if q_up is not None:
                 via.append(q_up)
         return [*via, q1]
+
+
+def _straight_segment(scene: PlanningScene, name: str, via, X0: RigidTransform, X1: RigidTransform) -> Segment:
+    """A straight TCP move from ``X0`` to ``X1`` through the IK via-points ``via``."""
+    for n_ctrl in STRAIGHT_CONTROL_POINTS:
+        try:
+            return plan_segment(scene, name, via, straight=X0, straight_end=X1.translation(), control_points=n_ctrl)
+        except TrajectoryError as exc:
+            error = exc
+    raise error
 
 
 def _piecewise(scene: PlanningScene, name: str, points: list[np.ndarray]) -> Segment:
