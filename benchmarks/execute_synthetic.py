@@ -1,10 +1,12 @@
 """Simulated FR3 builds of synthetic structures: success rate, simulation speed, planning time per block.
 
 Structures: the generator's (StructureGenerator, seeds from --seed, only those of at most --max-blocks
-blocks) plus hand-made ones (two-pillar bridge, tower, row of bars). Success = every block within 5 mm and
-3 degrees of its goal, the finished structure standing, no contact between the robot and any block but the
-one it handles. Unbuildable structures (out of reach, ungraspable, no stable order, no trajectory) are
-reported with their reason and left out of the success rate.
+blocks) plus hand-made ones (two-pillar bridge, tower of cubes, two bridges side by side). Success = every
+block within 5 mm and 3 degrees of its goal, the finished structure standing, no collision (the robot
+touching a block but the one it handles, or the carried block touching another before it is set down).
+A failure is printed with the blocks off their goal and the first collision. Unbuildable structures (out
+of reach, ungraspable, no stable order, no trajectory) are reported with their reason and left out of the
+success rate.
 
     python benchmarks/execute_synthetic.py --structures 30
 """
@@ -22,7 +24,7 @@ import numpy as np
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.errors import StackitupError
-from stackitup_drake.robot.execute import execute_dir
+from stackitup_drake.robot.execute import ANGLE_TOL_DEG, POSITION_TOL, execute_dir
 from stackitup_drake.synth.generator import GeneratorConfig, StructureGenerator
 
 
@@ -89,11 +91,19 @@ def main() -> None:
         worst = max(b["position_error_m"] for b in result.blocks)
         worst_angle = max(b["angle_error_deg"] for b in result.blocks)
         rows.append((result, len(structure)))
+        why = ""
+        if not result.success:
+            off = [b["id"] for b in result.blocks
+                   if b["position_error_m"] > POSITION_TOL or b["angle_error_deg"] > ANGLE_TOL_DEG]
+            first = result.collisions[0] if result.collisions else None
+            why = f" [off goal: blocks {off}" + (
+                f"; first collision at {first.time} s: {first.body} - block {first.block_id} ({first.phase})"
+                if first else "") + "]"
         print(f"[{k:2d}/{len(cases)}] {name}: {len(structure)} blocks: {'success' if result.success else 'FAILED'}; "
               f"worst error {worst * 1000:.1f} mm {worst_angle:.2f} deg, standing {result.final_stability:.2f}, "
-              f"{len(result.collisions)} robot contacts; sim {result.sim_time_s:.1f} s in {result.wall_time_s:.1f} s "
+              f"{len(result.collisions)} collisions; sim {result.sim_time_s:.1f} s in {result.wall_time_s:.1f} s "
               f"({result.sim_time_s / result.wall_time_s:.2f}x real time); planning "
-              f"{result.planning_time_s / len(structure):.2f} s/block", flush=True)
+              f"{result.planning_time_s / len(structure):.2f} s/block{why}", flush=True)
 
     n_built = len(rows)
     successes = sum(r.success for r, _ in rows)
