@@ -93,8 +93,9 @@ def timing(args, library, models) -> None:
         for k in range(args.timing_graphs):
             try:
                 structure = gen.generate(SEED_BASE + 7_000_000 + 1000 * n + k, n_blocks=n)
-            except RuntimeError as exc:  # the workspace holds about 30 generator blocks at most
-                print(f"  {n:3d} blocks: no structure ({exc})")
+            except RuntimeError as exc:  # the workspace holds about 30-40 generator blocks at most
+                if not times:
+                    print(f"  {n:3d} blocks: no structure ({exc})")
                 break
             graph = graph_from_structure(structure)
             start = time.perf_counter()
