@@ -111,3 +111,16 @@ def test_contact_monitor_catches_the_arm_and_the_carried_block():
         assert found(Phase(phase, 2, 0.0, 1.0)) == expected, phase
     bar_into_column()
     assert found(Phase("transport", 0, 0.0, 1.0)) == set()  # neither block is in the hand
+
+    # Column 0 lowered against column 1: a collision, unless it goes into a slot walled by column 1.
+    def columns_pressed():
+        put(2, plan.supply[2])
+        put(0, [0.3, 0.0, 0.2])
+        put(1, [0.3 + 0.03 - 0.002, 0.0, 0.2])
+
+    columns_pressed()
+    assert found(Phase("descent", 0, 0.0, 1.0)) == {("carried block 0", 1)}
+    next(bp for bp in plan.blocks if bp.id == 0).slot_walls = (1,)
+    monitor = ContactMonitor(station, timeline, plan)
+    columns_pressed()
+    assert found(Phase("descent", 0, 0.0, 1.0)) == set()

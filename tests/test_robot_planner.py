@@ -11,7 +11,7 @@ from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.robot import fr3_model as fr3
 from stackitup_drake.robot.grasps import MAX_GRASP_WIDTH, candidate_grasps, finger_boxes
 from stackitup_drake.robot.order import BuildabilityError, assembly_order
-from stackitup_drake.robot.placement import SLIDE_CLEARANCE, flanked, side_gaps, slide_offset
+from stackitup_drake.robot.placement import SLIDE_CLEARANCE, flanked, side_gaps, slide_offset, slot_walls
 from stackitup_drake.robot.planner import Planner
 from stackitup_drake.robot.planning_scene import build_planning_scene
 from stackitup_drake.robot.scenario import load_scenario
@@ -98,6 +98,7 @@ def test_a_block_comes_down_beside_its_touching_neighbours():
     np.testing.assert_allclose(slide_offset(gaps, lo, hi, 1, [2], grasp), [-SLIDE_CLEARANCE, 0.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(slide_offset(gaps, lo, hi, 1, [0, 2], grasp), 0.0, atol=1e-9)  # a slot: centred
     assert flanked(gaps, 1, [0, 2]) and not flanked(gaps, 1, [0]) and not flanked(gaps, 0, [1, 2])
+    assert slot_walls(gaps, 1, [0, 2]) == [0, 2] and slot_walls(gaps, 1, [0]) == [] and slot_walls(gaps, 0, []) == []
     np.testing.assert_allclose(slide_offset(gaps, lo, hi, 0, [2], grasp), 0.0)  # not beside it
 
 

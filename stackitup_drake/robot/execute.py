@@ -35,7 +35,8 @@ ANGLE_TOL_DEG = 3.0
 _MONITOR_DT = 0.01  # s between contact checks
 
 
-# Phases in which the handled block is in the hand and should touch nothing (in descent: but its supports).
+# Phases in which the handled block is in the hand and should touch nothing (in descent: but its supports,
+# and the walls of a slot it goes into).
 _CARRYING = ("lift", "transport", "descent")
 
 
@@ -77,13 +78,14 @@ class ExecutionResult:
 
 class ContactMonitor:
     """Records the contacts a build should not make: a robot body touching a block other than the one being
-    handled, and the carried block touching another block while it is lifted, carried or lowered (its
-    supports excepted). Contacts are checked every _MONITOR_DT, point and hydroelastic alike."""
+    handled, and the carried block touching another block while it is lifted, carried or lowered (but
+    its supports, and the placed blocks it goes in between flush, which it cannot help brushing).
+    Contacts are checked every _MONITOR_DT, point and hydroelastic alike."""
 
     def __init__(self, station: Station, timeline: Timeline, plan: Plan):
         self.station = station
         self.phases = timeline.phases
-        self.supports = {bp.id: set(bp.supports) for bp in plan.blocks}
+        self.lowered_onto = {bp.id: {*bp.supports, *bp.slot_walls} for bp in plan.blocks}
         plant = station.plant
         self.robot = {int(b.index()): b.name() for b in station.robot_bodies}
         self.block_of = {int(body.index()): bid for bid, body in station.blocks.items()}
@@ -130,7 +132,7 @@ class ContactMonitor:
                 elif (
                     self.block_of.get(mine) == held
                     and phase.name in _CARRYING
-                    and not (phase.name == "descent" and touched in self.supports[held])
+                    and not (phase.name == "descent" and touched in self.lowered_onto[held])
                 ):
                     self.collisions.append(Collision(t, f"carried block {held}", touched, phase.name))
 

@@ -5,7 +5,8 @@ whenever the arm is a millimetre off towards it (it tracks its reference to abou
 then shoves both aside (the step pyramids' second course ended 7 mm off). So a block comes down
 ``SLIDE_CLEARANCE`` away from the placed blocks beside it, to just above its supports, and slides in
 sideways (planner.py). Between neighbours on two opposite sides (a slot) there is no room for that; it
-comes down centred between them, and the assembly order avoids slots where it can (order.py).
+comes down centred between them, brushing them, and the assembly order avoids slots where it can
+(order.py; where the hand cannot set the neighbours down beside it, it cannot).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from stackitup_drake.stability.geometry import CONTACT_TOL
 
 SLIDE_CLEARANCE = 0.003  # m between a descending block and the placed blocks beside it
 SLIDE_FINGER_MARGIN = 0.001  # m the open fingers and the hand keep from placed blocks at the slid-out pose
+MIN_SLIDE = 5e-4  # m: a shorter shift is left out
 
 
 def side_gaps(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -48,6 +50,14 @@ def flanked(gaps: np.ndarray, i: int, others) -> bool:
     return bool((nearest_gaps(gaps, i, others).sum(axis=1) < 2 * SLIDE_CLEARANCE).any())
 
 
+def slot_walls(gaps: np.ndarray, i: int, others) -> list[int]:
+    """The blocks of ``others`` that hold block i in a slot: less than 2 SLIDE_CLEARANCE beside it along an
+    axis where it is flanked."""
+    others = [j for j in others if j != i]
+    tight = nearest_gaps(gaps, i, others).sum(axis=1) < 2 * SLIDE_CLEARANCE
+    return [j for j in others if (tight[:, None] & (gaps[i, j] < 2 * SLIDE_CLEARANCE)).any()]
+
+
 def slide_offset(
     gaps: np.ndarray, lo: np.ndarray, hi: np.ndarray, i: int, placed: list[int], grasp: Grasp
 ) -> np.ndarray:
@@ -65,6 +75,8 @@ def slide_offset(
             shift = (high - low) / 2
         else:
             shift = SLIDE_CLEARANCE - low if low < SLIDE_CLEARANCE else high - SLIDE_CLEARANCE
+        if abs(shift) < MIN_SLIDE:
+            continue
         step = np.zeros(3)
         step[axis] = shift
         if hand_clear(grasp, centre + offset + step, lo[placed], hi[placed], SLIDE_FINGER_MARGIN):

@@ -24,7 +24,7 @@ from stackitup_drake.robot import fr3_model as fr3
 from stackitup_drake.robot.grasps import PLACE_DROP, Grasp, candidate_grasps
 from stackitup_drake.robot.ik import full_q, solve_ik
 from stackitup_drake.robot.order import BuildabilityError, Step, assembly_order
-from stackitup_drake.robot.placement import side_gaps, slide_offset
+from stackitup_drake.robot.placement import side_gaps, slide_offset, slot_walls
 from stackitup_drake.robot.planning_scene import HELD_SHRINK, FixedBox, HeldBox, PlanningScene, build_planning_scene
 from stackitup_drake.robot.scenario import Scenario
 from stackitup_drake.robot.supply import supply_positions
@@ -53,6 +53,7 @@ class BlockPlan:
     supply: np.ndarray  # block centre at the start
     goal: np.ndarray  # block centre in the structure (resting pose)
     supports: tuple[int, ...] = ()  # ids of the blocks it is set down on
+    slot_walls: tuple[int, ...] = ()  # ids of the placed blocks it goes in between flush (placement.py)
     poses: dict[str, RigidTransform] = field(default_factory=dict)  # TCP key poses
     q: dict[str, np.ndarray] = field(default_factory=dict)  # their IK solutions (9: arm, fingers)
     segments: list[Segment] = field(default_factory=list)
@@ -198,6 +199,7 @@ class Planner:
             )
             offset = slide_offset(gaps, lo, hi, step.index, placed, step.grasp)
             bp = self._plan_block(structure, step, supply, goals, placed, supports, offset, q_now)
+            bp.slot_walls = tuple(structure.blocks[j].id for j in slot_walls(gaps, step.index, placed))
             bp.planning_seconds = time.perf_counter() - t0
             plans.append(bp)
             placed.append(step.index)

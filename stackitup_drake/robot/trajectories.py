@@ -88,11 +88,9 @@ def plan_segment(
     straight: RigidTransform | None = None,
     straight_end: np.ndarray | None = None,
     control_points: int | None = None,
-    clearance: float | None = None,
 ) -> Segment:
     """A trajectory through the IK via-points ``via`` (first and last are the fixed ends). For a straight
-    segment, ``straight`` is the TCP pose at the start and ``straight_end`` the TCP position at the end.
-    ``clearance`` overrides the distance a free segment keeps from the scene away from its ends."""
+    segment, ``straight`` is the TCP pose at the start and ``straight_end`` the TCP position at the end."""
     plant, ctx = scene.plant, scene.plant_context
     q0, q1 = np.asarray(via[0]), np.asarray(via[-1])
     fingers = q0[7:]
@@ -106,10 +104,8 @@ def plan_segment(
         length = float(np.linalg.norm(straight_end - straight.translation()))
         min_duration = max(min_duration, 1.5 * length / STRAIGHT_SPEED)
     samples = np.linspace(0, 1, n_samples)[1:-1]
-    far = FREE_CLEARANCE if clearance is None else clearance
-    distances = [
-        MIN_DISTANCE if straight is not None or s < FREE_ENDS or s > 1 - FREE_ENDS else far for s in samples
-    ]
+    clearance = MIN_DISTANCE if straight is not None else FREE_CLEARANCE
+    distances = [clearance if FREE_ENDS <= s <= 1 - FREE_ENDS else MIN_DISTANCE for s in samples]
 
     def problem(with_collision: bool, guess: BsplineTrajectory | None, acceleration: bool = True):
         trajopt = KinematicTrajectoryOptimization(nq, n_ctrl, spline_order=4)
@@ -165,7 +161,7 @@ def plan_segment(
     else:
         raise TrajectoryError(f"{name}: trajectory optimisation failed ({result.get_solution_result().name})")
     first = retime(trajopt.ReconstructTrajectory(result))
-    if _clear(scene, first, far if straight is None else MIN_DISTANCE):
+    if _clear(scene, first, clearance):
         return Segment(name, first)
     # Collision constraints: from the first solution, else from the seed through the via-points. SNOPT
     # often fails with both the collision and the (nonconvex) acceleration constraints; then the
@@ -174,7 +170,7 @@ def plan_segment(
         trajopt, result = problem(True, guess, acceleration)
         if result.is_success():
             traj = retime(trajopt.ReconstructTrajectory(result))
-            if _clear(scene, traj, far if straight is None else MIN_DISTANCE):
+            if _clear(scene, traj, clearance):
                 return Segment(name, traj)
     raise TrajectoryError(f"{name}: no collision-free trajectory ({result.get_solution_result().name})")
 
