@@ -112,7 +112,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=200)
     ap.add_argument("--candidates", type=int, default=16)
-    ap.add_argument("--levels", type=int, default=40)
+    ap.add_argument("--levels", type=int, default=30)
     ap.add_argument("--langevin-steps", type=int, default=3)
     ap.add_argument("--timing-graphs", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)

@@ -267,3 +267,12 @@ def test_build_scene_for_reuse() -> None:
     assert [b.name() for b in scene.bodies] == ["block0", "block1", "block2"]
     assert scene.plant.num_bodies() == 4  # the world and three blocks
     assert scene.bodies[2].default_mass() == pytest.approx(LIB["long"].mass)
+
+
+def test_unvalidated_interpenetrating_blocks_get_a_verdict_not_a_crash() -> None:
+    """simulate(validate=False) inside search loops may meet a column sunk into a board: Drake must not
+    abort on a collision box of negative width."""
+    column, board = LIB["column"].size, LIB["board"].size
+    structure = Structure([Block(0, "column", column, [-0.039, -0.009, 0.05]), Block(1, "board", board, [0.0, 0.0, 0.01])])
+    result = simulate(structure, LIB, validate=False)
+    assert len(result.displacement) == 2

@@ -7,7 +7,8 @@ Given sampled centroids and the relation graph, find the nearest positions (L1) 
 - each supported block's centre of mass lies over its supports with a safety margin;
 - no two blocks interpenetrate: pairs side by side are kept apart along the axis and on the side the
   graph's relations say (left-of, touching-along-y, ...), else on the side that separates them most in
-  the sample; a pair where one rests on the other (directly or not) is left to the support contacts;
+  the sample; a pair where one rests on the other (directly or not), or one lies over the other in the
+  sample, keeps that vertical order;
 - every block lies inside the workspace and rests on the table or on its supports.
 
 The sample fixes the discrete choices (which side, which axis, which edges align); the LP fixes the
@@ -371,11 +372,19 @@ def refine(
     implied = _implied_sides(relations, index)
     for i in range(n):
         for j in range(i + 1, n):
-            if j in P.loads[i] or i in P.loads[j]:
-                continue  # one rests on the other, directly or through others: the support contacts part them
+            above, below = j in P.loads[i], i in P.loads[j]
+            if above != below:  # one rests on the other, directly or through others: it stays above
+                lower, upper = (i, j) if above else (j, i)
+                P.ge(P.gap(lower, upper, Z), soft=False)
+                continue
+            if above:
+                continue  # a cycle of supports (a contradictory graph): left to the soft contacts
             z_overlap = min(sample[i, Z] + sizes[i, Z] / 2, sample[j, Z] + sizes[j, Z] / 2) - max(
                 sample[i, Z] - sizes[i, Z] / 2, sample[j, Z] - sizes[j, Z] / 2)
             if z_overlap <= 0 and (i, j) not in related:
+                if _overlaps_xy(P, i, j):  # one above the other in the sample: it must not sink into it
+                    lower, upper = (i, j) if sample[i, Z] < sample[j, Z] else (j, i)
+                    P.ge(P.gap(lower, upper, Z), soft=False)
                 continue
             axis, first, second = implied.get((i, j)) or P.sides(i, j)
             P.ge(P.gap(first, second, axis), soft=axis == Z)

@@ -91,7 +91,7 @@ def sample_poses(
     sizes_m: np.ndarray,
     instances: list[Instance],
     candidates: int = 16,
-    levels: int = 40,
+    levels: int = 30,
     langevin_steps: int = 3,
     step_scale: float = 0.05,
     seed: int = 0,

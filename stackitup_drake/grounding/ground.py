@@ -103,7 +103,7 @@ def ground_graph(
     models: RelationModels | None = None,
     candidates: int = 16,
     seed: int = 0,
-    levels: int = 40,
+    levels: int = 30,
     langevin_steps: int = 3,
     use_sketch: bool = True,
     faithful: bool = False,

@@ -154,6 +154,8 @@ def add_blocks(
         props = _material(settings)
         # The resolution hint is ignored for boxes (they are not tessellated finer).
         AddCompliantHydroelasticProperties(float(max(block.size)), settings.hydroelastic_modulus, props)
+        # Unvalidated input (validate=False) may interpenetrate by more than a block is wide: keep a core.
+        inset = min(inset, 0.25 * float(min(block.size[:2])))
         collision = Box(*(block.size - [2 * inset, 2 * inset, 0.0]))
         plant.RegisterCollisionGeometry(body, RigidTransform(), collision, "collision", props)
         rgb = np.array(library[block.type].rgb) / 255 if library is not None and block.type in library else _GREY
