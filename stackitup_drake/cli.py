@@ -171,7 +171,8 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     worst_angle = max(b["angle_error_deg"] for b in result.blocks)
     print(f"{'built' if result.success else 'FAILED to build'} {len(result.blocks)} blocks in order {result.plan.order}: "
           f"worst error {worst * 1000:.1f} mm, {worst_angle:.2f} deg; standing {result.final_stability:.0%}; "
-          f"{len(result.collisions)} robot-block contacts; {result.sim_time_s:.1f} sim s in {result.wall_time_s:.1f} s "
+          f"{len(result.collisions)} collisions (arm or carried block); "
+          f"{result.sim_time_s:.1f} sim s in {result.wall_time_s:.1f} s "
           f"({result.sim_time_s / max(result.wall_time_s, 1e-9):.2f}x real time); planning "
           f"{result.planning_time_s:.1f} s")
     outputs = ["execution.json", "plan.json", "plan_trajectory.csv"] + ([] if args.no_html else ["replay.html"])
@@ -209,7 +210,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         worst = max(b["position_error_m"] for b in ex.blocks)
         print(f"{'built' if ex.success else 'FAILED to build'} {len(ex.blocks)} blocks in order {result.plan.order}: "
               f"worst error {worst * 1000:.1f} mm; standing {ex.final_stability:.0%}; {len(ex.collisions)} "
-              f"robot-block contacts; {ex.sim_time_s:.1f} robot sim s")
+              f"collisions (arm or carried block); {ex.sim_time_s:.1f} robot sim s")
     print(f"diagram {pipeline.diagram.get_name()}: {result.pipeline_time:.0f} s of pipeline time in "
           f"{result.seconds:.1f} s")
     print("wrote " + ", ".join(str(p) for p in written))
