@@ -41,8 +41,16 @@ class InstanceBatch:
 
 def fast_dtype() -> torch.dtype:
     """bfloat16 where the CPU has native bfloat16 matrix units, else float32."""
-    native = torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported()
+    probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")  # private torch.cpu helpers
+    native = any(getattr(torch.cpu, name, lambda: False)() for name in probes)
     return torch.bfloat16 if native else torch.float32
+
+
+def _add_estimates(batch: InstanceBatch, eps: torch.Tensor, total: torch.Tensor, count: torch.Tensor) -> None:
+    """Add one relation type's estimates (K, R, A, 3) to its blocks' totals (K, N, 3) and counts (N,)."""
+    flat = batch.index[batch.mask]
+    total.index_add_(1, flat, eps[:, batch.mask])
+    count.index_add_(0, flat, torch.ones(len(flat), dtype=count.dtype))
 
 
 def _linears(seq: nn.Sequential) -> list[nn.Linear]:
@@ -60,20 +68,21 @@ class _MLPGroup:
         arity, h = models[0].spec.arity, models[0].spec.hidden
         self.rows = max(len(b.index) for b in batches) * k  # padded rows per model
         g = len(models)
-        # Constant per-block features: shape encoding (+ tier embedding), (G, rows, A, h).
+        # Per model, row = candidate * R + instance, zero-padded to ``rows``. Constant per-block features:
+        # shape encoding (+ tier embedding), (G, rows, A, h).
         const = torch.zeros((g, self.rows, arity, h))
+        self.index = torch.zeros((g, self.rows, arity), dtype=torch.long)
+        self.mask = torch.zeros((g, self.rows, arity), dtype=torch.bool)
         for i, b in enumerate(batches):
             feats = b.model.shape_encoder(sizes[b.index])
             if b.model.tier_embedding is not None:
                 feats = feats + b.model.tier_embedding(b.tiers)
-            const[i, : len(b.index) * k] = feats.repeat(k, 1, 1)  # row = candidate * R + instance
-        self.index = torch.zeros((g, self.rows, arity), dtype=torch.long)
-        self.mask = torch.zeros((g, self.rows, arity), dtype=torch.bool)
-        for i, b in enumerate(batches):
-            self.index[i, : len(b.index) * k] = b.index.repeat(k, 1)
-            self.mask[i, : len(b.index) * k] = b.mask.repeat(k, 1)
-        self.candidate = (torch.arange(self.rows) // torch.tensor([max(len(b.index), 1) for b in batches])[:, None])
-        self.candidate = self.candidate.clamp(max=k - 1)  # padded rows read candidate K-1; masked out later
+            used = len(b.index) * k
+            const[i, :used] = feats.repeat(k, 1, 1)
+            self.index[i, :used] = b.index.repeat(k, 1)
+            self.mask[i, :used] = b.mask.repeat(k, 1)
+        counts = torch.tensor([len(b.index) for b in batches])[:, None]
+        self.candidate = (torch.arange(self.rows) // counts).clamp(max=k - 1)  # padded rows: masked out later
 
         def stack(layer: int, which: str) -> torch.Tensor:
             return torch.stack([getattr(_linears(m.backbone)[layer], which) for m in models])
@@ -115,10 +124,7 @@ class _MLPGroup:
         """Add each real instance's estimate to its blocks' totals (K, N, 3) and counts (N,)."""
         for i, b in enumerate(self.batches):
             r = len(b.index)
-            e = eps[i, : r * self.k].reshape(self.k, r, self.arity, 3)
-            flat = b.index[b.mask]
-            total.index_add_(1, flat, e[:, b.mask])
-            count.index_add_(0, flat, torch.ones(len(flat), dtype=count.dtype))
+            _add_estimates(b, eps[i, : r * self.k].reshape(self.k, r, self.arity, 3), total, count)
 
 
 class _Transformer:
@@ -154,16 +160,13 @@ class _Transformer:
         return out.float().reshape(self.k, r, a, 3)
 
     def accumulate(self, eps: torch.Tensor, total: torch.Tensor, count: torch.Tensor) -> None:
-        b = self.batch
-        flat = b.index[b.mask]
-        total.index_add_(1, flat, eps[:, b.mask])
-        count.index_add_(0, flat, torch.ones(len(flat), dtype=count.dtype))
+        _add_estimates(self.batch, eps, total, count)
 
 
 class CompositeEps:
     """eps(x, t) for K candidate structures: per block, the mean estimate over its relation instances;
-    blocks in no relation get the estimate of a standard normal prior (sigma_t x). ``dtype`` is the stacked
-    MLPs' arithmetic (default: :func:`fast_dtype`)."""
+    blocks in no relation get the estimate of a standard normal prior (sigma_t x). ``dtype`` is the per-step
+    layers' arithmetic (default: :func:`fast_dtype`)."""
 
     @torch.no_grad()
     def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, levels: list[int],
