@@ -72,7 +72,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     import time
 
     from stackitup_drake.diffusion.sampler import default_weights_dir
-    from stackitup_drake.diffusion.train import TrainConfig, train_relation
+    from stackitup_drake.diffusion.train import TrainConfig, train_relations
     from stackitup_drake.errors import StackitupError
     from stackitup_drake.relations import ALL_RELATIONS
 
@@ -85,13 +85,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if not relations or missing:
         raise StackitupError(f"{datasets}: no dataset for {', '.join(missing) or 'any relation'}; "
                              f"run `stackitup generate --out {datasets}` first")
+    if args.jobs < 1 or (args.steps is not None and args.steps < 1):
+        raise StackitupError("--jobs and --steps must be at least 1")
     weights = args.out or default_weights_dir()
     cfg = TrainConfig(steps=args.steps, seed=args.seed, device=args.device, batch_size=args.batch_size)
     start = time.perf_counter()
-    for k, rel in enumerate(relations, 1):
-        summary = train_relation(rel, datasets, weights, args.work_dir, cfg)
+    for k, summary in enumerate(train_relations(relations, datasets, weights, args.work_dir, cfg, args.jobs), 1):
         loss = "n/a" if summary["final_loss"] is None else f"{summary['final_loss']:.4f}"
-        print(f"[{k}/{len(relations)}] {rel}: loss {loss} after {summary['steps']} steps "
+        print(f"[{k}/{len(relations)}] {summary['relation']}: loss {loss} after {summary['steps']} steps "
               f"({summary['train_examples']} examples, {summary['seconds_this_run']:.0f} s)", flush=True)
     print(f"trained {len(relations)} models in {time.perf_counter() - start:.0f} s; weights in {weights}")
     return 0
@@ -275,7 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--work-dir; finished weights go to --out (default: the package's weights folder).",
     )
     p.add_argument("--relations", nargs="+", metavar="RELATION", help="only these relations (default: all)")
-    p.add_argument("--steps", type=int, default=6000, help="optimiser steps per model (default 6000, as the shipped models)")
+    p.add_argument("--steps", type=int,
+                   help="optimiser steps per model (default: 12000 for MLPs, 6000 for transformers, as shipped)")
+    p.add_argument("--jobs", type=int, default=1, help="models trained at once, one process and thread each")
     p.add_argument("--batch-size", type=int, default=256)
     p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
     p.add_argument("--seed", type=int, default=0)

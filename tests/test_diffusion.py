@@ -6,7 +6,7 @@ import torch
 from stackitup_drake import BlockLibrary
 from stackitup_drake.diffusion.nets import RelationDenoiser, spec_for
 from stackitup_drake.diffusion.sampler import Instance, RelationModels, sample_poses, sample_single
-from stackitup_drake.diffusion.train import TrainConfig, load_model, train_relation
+from stackitup_drake.diffusion.train import TrainConfig, load_model, train_relation, train_relations
 from stackitup_drake.synth.datasets import build_datasets
 
 
@@ -54,6 +54,34 @@ def test_tiny_training_run_learns_resumes_and_samples(tmp_path):
     poses = sample_poses(models, np.array([[0.04, 0.04, 0.04]] * 3), [Instance("left-of", (0, 1)), Instance("left-of", (1, 2))],
                          candidates=2, levels=5, langevin_steps=1)
     assert poses.shape == (2, 3, 3) and np.isfinite(poses).all()
+
+
+def test_parallel_training_matches_sequential_and_resumes_only_its_own_recipe(tmp_path):
+    build_datasets(BlockLibrary.default(), tmp_path / "data", min_per_relation=3, workers=1, batch_size=20,
+                   progress=False)
+    cfg = TrainConfig(steps=20, batch_size=32, checkpoint_every=20)
+    rels = ["left-of", "center-in"]
+    seq = {s["relation"]: s for s in train_relations(rels, tmp_path / "data", tmp_path / "seq", tmp_path / "ws", cfg)}
+    par = {s["relation"]: s for s in train_relations(rels, tmp_path / "data", tmp_path / "par", tmp_path / "wp", cfg, jobs=2)}
+    assert set(seq) == set(par) == set(rels)
+    for rel in rels:
+        a = torch.load(tmp_path / "seq" / f"{rel}.pt", weights_only=True)["state"]
+        b = torch.load(tmp_path / "par" / f"{rel}.pt", weights_only=True)["state"]
+        assert all(torch.allclose(a[k].float(), b[k].float(), atol=2e-3) for k in a)
+    # The finished checkpoint of one recipe is not resumed by another: the run trains from scratch.
+    uniform = TrainConfig(steps=20, batch_size=32, checkpoint_every=20, low_noise_fraction=0.0)
+    again = train_relation("left-of", tmp_path / "data", tmp_path / "seq", tmp_path / "ws", uniform, progress=False)
+    assert again["low_noise_fraction"] == 0.0 and again["final_loss"] != seq["left-of"]["final_loss"]
+
+
+def test_noise_levels_are_dense_where_contacts_are_decided():
+    from stackitup_drake.diffusion.sampler import _levels
+
+    ts = _levels(30)
+    assert ts[0] == 1000 and ts[-1] == 1 and ts == sorted(set(ts), reverse=True)
+    gaps = -np.diff(ts)
+    assert gaps[-1] < gaps[0] / 10 and sum(t <= 100 for t in ts) >= 8  # a uniform spacing gives 3 below 100
+    assert _levels(10, start=300)[0] == 300
 
 
 def test_grounding_a_sketch_graph_with_freshly_trained_models(tmp_path):

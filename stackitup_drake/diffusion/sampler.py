@@ -22,6 +22,8 @@ from stackitup_drake.diffusion.nets import RelationDenoiser, denormalise_poses, 
 from stackitup_drake.diffusion.schedule import T, alpha_bar
 from stackitup_drake.diffusion.train import load_model
 
+LEVEL_SPACING_POWER = 2.0
+
 
 def default_weights_dir() -> Path:
     return Path(str(resources.files("stackitup_drake").joinpath("data", "weights")))
@@ -82,7 +84,11 @@ def _batches(models: RelationModels, instances: list[Instance]) -> list[Instance
 
 
 def _levels(levels: int, start: int = T) -> list[int]:
-    return sorted({int(round(t)) for t in np.linspace(start, 1, levels)}, reverse=True)
+    """``levels`` noise levels from ``start`` down to 1, spaced quadratically: dense at low noise, where
+    millimetre contacts and alignments are decided (the modes of a narrow overhang are a few mm apart),
+    sparse at high noise, where little but the coarse layout changes."""
+    u = np.linspace(1.0, 0.0, levels)
+    return sorted({int(round(1 + (start - 1) * v**LEVEL_SPACING_POWER)) for v in u}, reverse=True)
 
 
 @torch.no_grad()

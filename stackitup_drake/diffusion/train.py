@@ -1,6 +1,6 @@
 """Training the per-relation denoisers: seeded, resumable, with progress and a loss log.
 
-    train_relation("left-of", datasets_dir, weights_dir, steps=20000)
+    train_relation("left-of", datasets_dir, weights_dir, work_dir, TrainConfig(steps=12000))
 
 Each relation's checkpoint (model, optimiser, step, random state) lives in ``<work_dir>/<relation>.ckpt``
 so an interrupted run resumes where it stopped; the loss log is ``<work_dir>/<relation>.loss.csv``. The
@@ -28,11 +28,17 @@ from stackitup_drake.synth.datasets import RelationDataset
 HELD_OUT_EVERY = 10  # structures with index % 10 == 0 are held out
 MAX_ARITY = 8  # longer rows and grids are left out of the transformers' training sets
 SHIFT_M = 0.08  # translation augmentation (metres, x and y) for relations that do not involve the table
+LOW_NOISE_T = 100  # see TrainConfig.low_noise_fraction
+
+
+# Optimiser steps per model by backbone (the shipped models' recipe): the MLPs need the extra steps for
+# their millimetre contacts; a transformer step costs about ten MLP steps.
+DEFAULT_STEPS = {"mlp": 12000, "transformer": 6000}
 
 
 @dataclass
 class TrainConfig:
-    steps: int = 20000
+    steps: int | None = None  # None: DEFAULT_STEPS for the model's backbone
     batch_size: int = 256
     lr: float = 1e-3
     weight_decay: float = 1e-4
@@ -40,6 +46,9 @@ class TrainConfig:
     seed: int = 0
     checkpoint_every: int = 1000
     device: str = "cpu"
+    # Fraction of each batch drawn from the lowest noise levels (t <= LOW_NOISE_T). Relations whose
+    # classifiers need millimetre contacts are decided there; uniform t spends little training on them.
+    low_noise_fraction: float = 0.5
 
 
 @dataclass
@@ -102,6 +111,7 @@ def train_relation(
     work_dir.mkdir(parents=True, exist_ok=True)
     ds = RelationDataset.load(datasets_dir / f"{relation}.npz")
     spec = spec_for(relation, min(MAX_ARITY, ds.sizes.shape[1]), cfg.hidden)
+    steps = cfg.steps or DEFAULT_STEPS[spec.backbone]
     data = split_dataset(ds, spec.arity, held_out=False)
     if len(data.poses) == 0:
         raise ValueError(f"no training examples for {relation}")
@@ -110,15 +120,17 @@ def train_relation(
     torch.manual_seed(cfg.seed)
     model = RelationDenoiser(spec).to(cfg.device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=cfg.steps, pct_start=max(0.05, 2.0 / cfg.steps))
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=steps, pct_start=max(0.05, 2.0 / steps))
     gen = torch.Generator().manual_seed(cfg.seed)
     step = 0
     running = None  # smoothed loss
+    recipe = {"batch_size": cfg.batch_size, "lr": cfg.lr, "low_noise_fraction": cfg.low_noise_fraction,
+              "seed": cfg.seed}  # a checkpoint resumes only a run of the same recipe
     ckpt = work_dir / f"{relation}.ckpt"
     log_path = work_dir / f"{relation}.loss.csv"
     if ckpt.exists():
         state = torch.load(ckpt, map_location=cfg.device, weights_only=False)
-        if state["steps"] == cfg.steps:
+        if state["steps"] == steps and state.get("recipe") == recipe:
             model.load_state_dict(state["model"])
             opt.load_state_dict(state["opt"])
             sched.load_state_dict(state["sched"])
@@ -133,17 +145,21 @@ def train_relation(
     if step == 0:
         log.truncate(0)
         writer.writerow(["step", "loss"])
-    bar = tqdm(total=cfg.steps, initial=step, desc=relation, disable=not progress, leave=False)
+    bar = tqdm(total=steps, initial=step, desc=relation, disable=not progress, leave=False)
     model.train()
     try:
-        while step < cfg.steps:
+        while step < steps:
             idx = torch.randint(len(tensors[0]), (cfg.batch_size,), generator=gen)
             x0, sizes, tiers, mask = (x[idx.to(cfg.device)] for x in tensors)
             if shift:
                 offset = (torch.rand((cfg.batch_size, 1, 3), generator=gen) * 2 - 1) * (SHIFT_M / 0.3)
                 offset[..., 2] = 0
                 x0 = x0 + offset.to(cfg.device)
-            t = torch.randint(1, T + 1, (cfg.batch_size,), generator=gen).to(cfg.device)
+            t = torch.randint(1, T + 1, (cfg.batch_size,), generator=gen)
+            n_low = int(round(cfg.low_noise_fraction * cfg.batch_size))
+            if n_low:
+                t[:n_low] = torch.randint(1, LOW_NOISE_T + 1, (n_low,), generator=gen)
+            t = t.to(cfg.device)
             noise = torch.randn(x0.shape, generator=gen).to(cfg.device) * mask[..., None]
             a = ab[t][:, None, None]
             xt = a.sqrt() * x0 + (1 - a).sqrt() * noise
@@ -160,17 +176,41 @@ def train_relation(
                 writer.writerow([step, f"{running:.5f}"])
                 bar.update(50)
                 bar.set_postfix(loss=f"{running:.4f}")
-            if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+            if step % cfg.checkpoint_every == 0 or step == steps:
                 log.flush()
                 torch.save(
                     {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
-                     "gen": gen.get_state(), "step": step, "steps": cfg.steps, "loss": running},
+                     "gen": gen.get_state(), "step": step, "steps": steps, "loss": running, "recipe": recipe},
                     ckpt,
                 )
     finally:
         bar.close()
         log.close()
-    info = {"steps": cfg.steps, "seed": cfg.seed, "train_examples": len(data.poses), "final_loss": running,
+    info = {"steps": steps, "seed": cfg.seed, "batch_size": cfg.batch_size,
+            "low_noise_fraction": cfg.low_noise_fraction, "train_examples": len(data.poses), "final_loss": running,
             "seconds_this_run": round(time.perf_counter() - start, 1)}
     save_weights(model, weights_dir / f"{relation}.pt", info)
     return {"relation": relation, **info}
+
+
+def _train_one(args: tuple) -> dict:
+    torch.set_num_threads(1)
+    return train_relation(*args, progress=False)
+
+
+def train_relations(relations: list[str], datasets_dir, weights_dir, work_dir, config: TrainConfig | None = None,
+                    jobs: int = 1):
+    """Train several relations, ``jobs`` at a time (worker processes of one thread each); yields each
+    summary as its model finishes. Every model is seeded on its own, so ``jobs`` changes the weights only
+    by float rounding (one thread per model instead of torch's default)."""
+    tasks = [(rel, datasets_dir, weights_dir, work_dir, config) for rel in relations]
+    if jobs <= 1:
+        for task in tasks:
+            yield train_relation(*task)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        for future in as_completed([pool.submit(_train_one, t) for t in tasks]):
+            yield future.result()
