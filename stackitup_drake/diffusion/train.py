@@ -145,6 +145,7 @@ def train_relation(
     if step == 0:
         log.truncate(0)
         writer.writerow(["step", "loss"])
+    n_low = int(round(cfg.low_noise_fraction * cfg.batch_size))  # of each batch, at t <= LOW_NOISE_T
     bar = tqdm(total=steps, initial=step, desc=relation, disable=not progress, leave=False)
     model.train()
     try:
@@ -156,7 +157,6 @@ def train_relation(
                 offset[..., 2] = 0
                 x0 = x0 + offset.to(cfg.device)
             t = torch.randint(1, T + 1, (cfg.batch_size,), generator=gen)
-            n_low = int(round(cfg.low_noise_fraction * cfg.batch_size))
             if n_low:
                 t[:n_low] = torch.randint(1, LOW_NOISE_T + 1, (n_low,), generator=gen)
             t = t.to(cfg.device)
@@ -186,8 +186,7 @@ def train_relation(
     finally:
         bar.close()
         log.close()
-    info = {"steps": steps, "seed": cfg.seed, "batch_size": cfg.batch_size,
-            "low_noise_fraction": cfg.low_noise_fraction, "train_examples": len(data.poses), "final_loss": running,
+    info = {"steps": steps, **recipe, "train_examples": len(data.poses), "final_loss": running,
             "seconds_this_run": round(time.perf_counter() - start, 1)}
     save_weights(model, weights_dir / f"{relation}.pt", info)
     return {"relation": relation, **info}
