@@ -108,17 +108,25 @@ def test_grounding_a_sketch_graph_with_freshly_trained_models(tmp_path):
     assert len(result.candidates) == 2 and 0.0 <= result.satisfaction <= 1.0
 
 
-def test_stacked_composite_estimate_equals_one_model_call_per_instance():
-    """CompositeEps (stacked MLPs, precomputed encodings) gives exactly what calling each shipped model on
-    each relation instance and averaging per block gives."""
+def test_stacked_composite_estimate_equals_one_model_call_per_instance(tmp_path):
+    """CompositeEps (stacked MLPs, precomputed encodings) gives exactly what calling each model on each
+    relation instance and averaging per block gives, for models with and without block-offset features."""
     from stackitup_drake.diffusion.composite import CompositeEps
     from stackitup_drake.diffusion.nets import normalise_sizes
     from stackitup_drake.diffusion.sampler import _batches, _levels
+    from stackitup_drake.diffusion.train import save_weights
 
-    models = RelationModels()
-    instances = [  # MLPs of arity 1, 2 (two instance-count buckets) and 3, a transformer; block 5 in none
+    torch.manual_seed(0)
+    for relation, relative in [("center-in", False), ("left-of", True), ("touching-along-x", True),
+                               ("near-along-x", False), ("two-pillar-single-top-bridge", True),
+                               ("horizontal-aligned-in-a-line", True)]:
+        model = RelationDenoiser(spec_for(relation, max_arity=5, relative=relative))
+        save_weights(model, tmp_path / f"{relation}.pt", {})
+    models = RelationModels(tmp_path)
+    instances = [  # MLPs of arity 1, 2 (two instance-count buckets, with and without offsets) and 3, a
+        # transformer; block 5 in none
         Instance("center-in", (0,)), Instance("left-of", (0, 1)), Instance("left-of", (1, 2)),
-        Instance("left-of", (2, 3)), Instance("touching-along-x", (3, 4)),
+        Instance("left-of", (2, 3)), Instance("touching-along-x", (3, 4)), Instance("near-along-x", (0, 4)),
         Instance("two-pillar-single-top-bridge", (0, 1, 2), (1, 1, 2)),
         Instance("horizontal-aligned-in-a-line", (1, 2, 3, 4)),
     ]
@@ -141,3 +149,19 @@ def test_stacked_composite_estimate_equals_one_model_call_per_instance():
             expected[:, 5] = 0.3 * x[:, 5]
             assert torch.allclose(composite(x, t, 0.3), expected, atol=1e-4)
             assert (fast(x, t, 0.3) - expected).norm() <= 0.02 * expected.norm()
+
+
+def test_training_keeps_only_positives_with_a_margin_from_the_classifiers_boundaries():
+    from stackitup_drake.diffusion.margin import robust, satisfied
+
+    # A 3 cm cube on a 3 cm cube: the cantilever needs an overhang beyond EPS_REL x 3 cm = 4.5 mm and the top's
+    # centre over the base (under 15 mm). 4.6 mm is a positive on the boundary; 9 mm is in the middle of the band.
+    sizes = np.full((3, 2, 3), 0.03)
+    positions = np.zeros((3, 2, 3))
+    positions[:, 0, 2], positions[:, 1, 2] = 0.015, 0.045
+    positions[:, 1, 0] = [0.0046, 0.009, 0.002]  # the last one is "fully" supported: no cantilever at all
+    mask, tiers = np.ones((3, 2), dtype=bool), np.tile([1, 2], (3, 1))
+    rel = "cantilever-with-counterbalance"
+    assert satisfied(rel, sizes, positions, mask, tiers).tolist() == [True, True, False]
+    assert robust(rel, sizes, positions, mask, tiers, margin=0.25, trials=16).tolist() == [False, True, False]
+    assert robust(rel, sizes, positions, mask, tiers, margin=0.0).tolist() == [True, True, False]

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from stackitup_drake.diffusion.nets import RelationDenoiser
+from stackitup_drake.diffusion.nets import RelationDenoiser, block_offsets
 
 
 @dataclass
@@ -57,6 +57,21 @@ def _linears(seq: nn.Sequential) -> list[nn.Linear]:
     return [m for m in seq if isinstance(m, nn.Linear)]
 
 
+class _stacked_encoder:
+    """G two-layer encoders (Linear, SiLU, Linear) of the same shape, run as batched products."""
+
+    def __init__(self, encoders: list[nn.Sequential], dtype: torch.dtype):
+        layers = [_linears(e) for e in encoders]
+        self.w1 = torch.stack([p[0].weight.T for p in layers]).to(dtype)  # (G, 3, h)
+        self.b1 = torch.stack([p[0].bias for p in layers])[:, None].to(dtype)
+        self.w2 = torch.stack([p[1].weight.T for p in layers]).to(dtype)  # (G, h, h)
+        self.b2 = torch.stack([p[1].bias for p in layers])[:, None].to(dtype)
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        """(G, M, 3) -> (G, M, h)"""
+        return torch.baddbmm(self.b2, nn.functional.silu(torch.baddbmm(self.b1, x, self.w1)), self.w2)
+
+
 class _MLPGroup:
     """MLP denoisers of one arity and size, stacked: G models, each over its own R_g instances x K candidates."""
 
@@ -71,6 +86,7 @@ class _MLPGroup:
         # Per model, row = candidate * R + instance, zero-padded to ``rows``. Constant per-block features:
         # shape encoding (+ tier embedding), (G, rows, A, h).
         const = torch.zeros((g, self.rows, arity, h))
+        self.sizes = torch.zeros((g, self.rows, arity, 3))
         self.index = torch.zeros((g, self.rows, arity), dtype=torch.long)
         self.mask = torch.zeros((g, self.rows, arity), dtype=torch.bool)
         for i, b in enumerate(batches):
@@ -79,6 +95,7 @@ class _MLPGroup:
                 feats = feats + b.model.tier_embedding(b.tiers)
             used = len(b.index) * k
             const[i, :used] = feats.repeat(k, 1, 1)
+            self.sizes[i, :used] = sizes[b.index].repeat(k, 1, 1)
             self.index[i, :used] = b.index.repeat(k, 1)
             self.mask[i, :used] = b.mask.repeat(k, 1)
         counts = torch.tensor([len(b.index) for b in batches])[:, None]
@@ -87,11 +104,9 @@ class _MLPGroup:
         def stack(layer: int, which: str) -> torch.Tensor:
             return torch.stack([getattr(_linears(m.backbone)[layer], which) for m in models])
 
-        pose = [_linears(m.pose_encoder) for m in models]
-        self.p1_w = torch.stack([p[0].weight.T for p in pose])  # (G, 3, h)
-        self.p1_b = torch.stack([p[0].bias for p in pose])[:, None]
-        self.p2_w = torch.stack([p[1].weight.T for p in pose])  # (G, h, h)
-        self.p2_b = torch.stack([p[1].bias for p in pose])[:, None]
+        self.pose = _stacked_encoder([m.pose_encoder for m in models], dtype)
+        self.relative = models[0].spec.relative  # one group, one kind (the group key says so)
+        self.offset = _stacked_encoder([m.offset_encoder for m in models], dtype) if self.relative else None
         # The first backbone layer sees [block tokens, time]: split it so the time part and the constant
         # block features are folded into a per-level bias.
         w1 = stack(0, "weight")  # (G, 4h, A*h + h)
@@ -103,8 +118,7 @@ class _MLPGroup:
         self.bias1 = {t: (const_term + time_term[:, j][:, None]).to(dtype) for j, t in enumerate(levels)}
         self.rest = [(stack(i, "weight").transpose(1, 2).to(dtype), stack(i, "bias")[:, None].to(dtype))
                      for i in (1, 2, 3)]
-        self.p1_w, self.p1_b, self.p2_w, self.p2_b, self.w1 = (
-            v.to(dtype) for v in (self.p1_w, self.p1_b, self.p2_w, self.p2_b, self.w1))
+        self.w1 = self.w1.to(dtype)
         self.arity, self.h, self.dtype = arity, h, dtype
 
     def __call__(self, x: torch.Tensor, t: int) -> torch.Tensor:
@@ -112,9 +126,10 @@ class _MLPGroup:
         g = len(self.batches)
         cand = self.candidate
         poses = x[cand[..., None].expand_as(self.index), self.index]  # (G, rows, A, 3)
-        flat = poses.reshape(g, self.rows * self.arity, 3).to(self.dtype)
-        tokens = torch.baddbmm(self.p1_b, flat, self.p1_w)
-        tokens = torch.baddbmm(self.p2_b, nn.functional.silu(tokens), self.p2_w)
+        tokens = self.pose(poses.reshape(g, self.rows * self.arity, 3).to(self.dtype))
+        if self.offset is not None:
+            offsets = block_offsets(poses, self.sizes, self.mask)
+            tokens = tokens + self.offset(offsets.reshape(g, self.rows * self.arity, 3).to(self.dtype))
         hidden = torch.baddbmm(self.bias1[t], tokens.reshape(g, self.rows, self.arity * self.h), self.w1)
         for w, b in self.rest:
             hidden = torch.baddbmm(b, nn.functional.silu(hidden), w)
@@ -145,17 +160,21 @@ class _Transformer:
         const = const + model.slot_embedding(torch.arange(a))[None]
         self.const = const.repeat(k, 1, 1).to(dtype)  # (K*R, A, h)
         self.padding = ~batch.mask.repeat(k, 1)
+        self.sizes = sizes[batch.index].repeat(k, 1, 1)  # (K*R, A, 3)
         time = model.time_encoder(torch.tensor(levels)).to(dtype)
         self.time = {t: time[j] for j, t in enumerate(levels)}
         # The per-step layers, in the arithmetic asked for (copies: the shared model stays float32).
         self.pose_encoder, self.backbone, self.head = (
             copy.deepcopy(m).to(dtype) for m in (model.pose_encoder, model.backbone, model.head))
+        self.offset_encoder = copy.deepcopy(model.offset_encoder).to(dtype) if model.offset_encoder else None
         self.dtype = dtype
 
     def __call__(self, x: torch.Tensor, t: int) -> torch.Tensor:
         r, a = self.batch.index.shape
         poses = x[:, self.batch.index].reshape(self.k * r, a, 3).to(self.dtype)
         tokens = self.const + self.pose_encoder(poses) + self.time[t]
+        if self.offset_encoder is not None:
+            tokens = tokens + self.offset_encoder(block_offsets(poses, self.sizes, ~self.padding).to(self.dtype))
         out = self.head(self.backbone(tokens, src_key_padding_mask=self.padding))
         return out.float().reshape(self.k, r, a, 3)
 
@@ -173,13 +192,14 @@ class CompositeEps:
                  dtype: torch.dtype | None = None):
         dtype = dtype or fast_dtype()
         self.parts: list[_MLPGroup | _Transformer] = []
-        groups: dict[tuple[int, int, int], list[InstanceBatch]] = {}
+        groups: dict[tuple[int, int, bool, int], list[InstanceBatch]] = {}
         for b in batches:
             if b.model.spec.backbone == "mlp":
                 # Stack models of one shape whose instance counts are within a factor of two, so that
                 # padding at most doubles the rows.
                 bucket = (len(b.index) - 1).bit_length()
-                groups.setdefault((b.model.spec.arity, b.model.spec.hidden, bucket), []).append(b)
+                spec = b.model.spec
+                groups.setdefault((spec.arity, spec.hidden, spec.relative, bucket), []).append(b)
             else:
                 self.parts.append(_Transformer(b, sizes, k, levels, dtype))
         self.parts += [_MLPGroup(group, sizes, k, levels, dtype) for group in groups.values()]

@@ -7,24 +7,9 @@ import torch
 
 from stackitup_drake.diffusion.nets import SCALE
 from stackitup_drake.diffusion.sampler import sample_single
+from stackitup_drake.diffusion.margin import satisfied
 from stackitup_drake.diffusion.train import split_dataset
-from stackitup_drake.relations import STABILITY_PATTERNS, pattern_holds, relation_holds
 from stackitup_drake.synth.datasets import RelationDataset
-
-
-def satisfied(relation: str, sizes: np.ndarray, positions: np.ndarray, mask: np.ndarray, tiers: np.ndarray) -> np.ndarray:
-    """(B,) bool: does each sampled example satisfy ``relation``?"""
-    out = np.zeros(len(sizes), dtype=bool)
-    for i in range(len(sizes)):
-        k = mask[i]
-        lo = positions[i, k] - sizes[i, k] / 2
-        hi = positions[i, k] + sizes[i, k] / 2
-        if relation in STABILITY_PATTERNS:
-            t = tiers[i, k]
-            out[i] = pattern_holds(relation, lo, hi, list(np.flatnonzero(t == 1)), list(np.flatnonzero(t == 2)))
-        else:
-            out[i] = relation_holds(relation, lo, hi)
-    return out
 
 
 def held_out_satisfaction(model, dataset: RelationDataset, n: int = 500, seed: int = 0, levels: int = 100) -> float:

@@ -32,23 +32,26 @@ class ModelSpec:
     layers: int = 3
     heads: int = 4
     tiers: bool = False  # stability patterns embed each block's tier
+    relative: bool = False  # also encode each block's offset from the group in units of its block sizes
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def spec_for(relation: str, max_arity: int = 8, hidden: int = 128) -> ModelSpec:
+def spec_for(relation: str, max_arity: int = 8, hidden: int = 128, relative: bool = True) -> ModelSpec:
     """The model a relation gets: an MLP for fixed arity, a transformer otherwise."""
     if relation in STABILITY_PATTERNS:
         p = STABILITY_PATTERNS[relation]
         fixed = p.n_base.low == p.n_base.high and p.n_top.low == p.n_top.high
         if fixed:
-            return ModelSpec(relation, "mlp", p.n_base.low + p.n_top.low, hidden, tiers=True)
-        return ModelSpec(relation, "transformer", max_arity, hidden, tiers=True)
+            return ModelSpec(relation, "mlp", p.n_base.low + p.n_top.low, hidden, tiers=True, relative=relative)
+        return ModelSpec(relation, "transformer", max_arity, hidden, tiers=True, relative=relative)
     rel = GEOMETRIC_RELATIONS[relation]
     if rel.kind == "group":
-        return ModelSpec(relation, "transformer", max_arity, hidden)
-    return ModelSpec(relation, "mlp", 1 if rel.kind == "table" else 2, hidden)
+        return ModelSpec(relation, "transformer", max_arity, hidden, relative=relative)
+    if rel.kind == "table":  # one block: there is no offset between blocks to encode
+        return ModelSpec(relation, "mlp", 1, hidden)
+    return ModelSpec(relation, "mlp", 2, hidden, relative=relative)
 
 
 class SinusoidalTime(nn.Module):
@@ -77,6 +80,7 @@ class RelationDenoiser(nn.Module):
         h = spec.hidden
         self.shape_encoder = _encoder(h)
         self.pose_encoder = _encoder(h)
+        self.offset_encoder = _encoder(h) if spec.relative else None
         self.time_encoder = SinusoidalTime(h)
         self.tier_embedding = nn.Embedding(3, h) if spec.tiers else None
         if spec.backbone == "mlp":
@@ -96,6 +100,8 @@ class RelationDenoiser(nn.Module):
     def forward(self, poses, sizes, tiers, mask, t) -> torch.Tensor:
         b, k, _ = poses.shape
         tokens = self.shape_encoder(sizes) + self.pose_encoder(poses)
+        if self.offset_encoder is not None:
+            tokens = tokens + self.offset_encoder(block_offsets(poses, sizes, mask))
         if self.tier_embedding is not None:
             tokens = tokens + self.tier_embedding(tiers.long())
         time = self.time_encoder(t)
@@ -105,6 +111,23 @@ class RelationDenoiser(nn.Module):
         tokens = tokens + time[:, None] + self.slot_embedding(torch.arange(k, device=poses.device))[None]
         out = self.backbone(tokens, src_key_padding_mask=~mask.bool())
         return self.head(out) * mask[..., None]
+
+
+# Offsets beyond this many block sizes carry no contact information; clipping keeps the inputs bounded at
+# high noise, where poses are far apart.
+MAX_OFFSET = 8.0
+
+
+def block_offsets(poses: torch.Tensor, sizes: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Each block's offset from its group's mean centroid, per axis in units of the group's mean block
+    extent, for blocks along the second-last axis (..., K, 3). In workspace units a cantilever's 5 mm
+    overhang band is 0.015 wide; in block units it is about 0.2, so narrow bands and millimetre contacts
+    stand out at low noise."""
+    m = mask[..., None].to(poses.dtype)
+    n = m.sum(dim=-2, keepdim=True).clamp(min=1)
+    centre = (poses * m).sum(dim=-2, keepdim=True) / n
+    extent = ((sizes * m).sum(dim=-2, keepdim=True) / n).clamp(min=1e-3)
+    return ((poses - centre) / extent).clamp(-MAX_OFFSET, MAX_OFFSET) * m
 
 
 def normalise_poses(positions: torch.Tensor) -> torch.Tensor:

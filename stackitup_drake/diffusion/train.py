@@ -20,7 +20,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stackitup_drake.diffusion.nets import ModelSpec, RelationDenoiser, normalise_poses, normalise_sizes, spec_for
+from stackitup_drake.diffusion.margin import robust
+from stackitup_drake.diffusion.nets import (
+    SCALE,
+    ModelSpec,
+    RelationDenoiser,
+    denormalise_poses,
+    normalise_poses,
+    normalise_sizes,
+    spec_for,
+)
 from stackitup_drake.diffusion.schedule import T, alpha_bar
 from stackitup_drake.relations import GEOMETRIC_RELATIONS
 from stackitup_drake.synth.datasets import RelationDataset
@@ -46,9 +55,13 @@ class TrainConfig:
     seed: int = 0
     checkpoint_every: int = 1000
     device: str = "cpu"
-    # Fraction of each batch drawn from the lowest noise levels (t <= LOW_NOISE_T). Relations whose
-    # classifiers need millimetre contacts are decided there; uniform t spends little training on them.
+    # Fraction of each batch drawn from the lowest noise levels (t <= LOW_NOISE_T, log-uniformly). Relations
+    # whose classifiers need millimetre contacts or narrow bands are decided at t <= 10 (noise of a few
+    # mm); uniform t spends 1 % of training there.
     low_noise_fraction: float = 0.5
+    # Train only on the examples that keep their relation when every block is nudged by this fraction of
+    # the classifiers' tolerance (see margin.py); 0 trains on every positive.
+    robust_margin: float = 0.25
 
 
 @dataclass
@@ -78,6 +91,18 @@ def split_dataset(ds: RelationDataset, arity: int, held_out: bool) -> Split:
         torch.from_numpy(pad(ds.tiers)).long(),
         torch.from_numpy(pad(ds.mask, False)),
     )
+
+
+def robust_split(relation: str, data: Split, margin: float, seed: int) -> Split:
+    """The examples of ``data`` that satisfy ``relation`` with a margin (:func:`margin.robust`); all of
+    them where fewer than a tenth would remain, so no relation is left with a handful of examples."""
+    sizes = (data.sizes * SCALE).numpy().astype(float)
+    positions = denormalise_poses(data.poses).numpy().astype(float)
+    keep = robust(relation, sizes, positions, data.mask.numpy(), data.tiers.numpy(), margin, seed=seed)
+    if keep.sum() < 0.1 * len(keep):
+        return data
+    k = torch.from_numpy(keep)
+    return Split(data.poses[k], data.sizes[k], data.tiers[k], data.mask[k])
 
 
 def save_weights(model: RelationDenoiser, path: Path, info: dict) -> None:
@@ -115,6 +140,9 @@ def train_relation(
     data = split_dataset(ds, spec.arity, held_out=False)
     if len(data.poses) == 0:
         raise ValueError(f"no training examples for {relation}")
+    positives = len(data.poses)
+    if cfg.robust_margin > 0:
+        data = robust_split(relation, data, cfg.robust_margin, cfg.seed)
     shift = relation not in GEOMETRIC_RELATIONS or GEOMETRIC_RELATIONS[relation].kind != "table"
 
     torch.manual_seed(cfg.seed)
@@ -125,7 +153,7 @@ def train_relation(
     step = 0
     running = None  # smoothed loss
     recipe = {"batch_size": cfg.batch_size, "lr": cfg.lr, "low_noise_fraction": cfg.low_noise_fraction,
-              "seed": cfg.seed}  # a checkpoint resumes only a run of the same recipe
+              "low_noise": "log-uniform", "robust_margin": cfg.robust_margin, "seed": cfg.seed}  # a checkpoint resumes only a run of the same recipe
     ckpt = work_dir / f"{relation}.ckpt"
     log_path = work_dir / f"{relation}.loss.csv"
     if ckpt.exists():
@@ -157,8 +185,9 @@ def train_relation(
                 offset[..., 2] = 0
                 x0 = x0 + offset.to(cfg.device)
             t = torch.randint(1, T + 1, (cfg.batch_size,), generator=gen)
-            if n_low:
-                t[:n_low] = torch.randint(1, LOW_NOISE_T + 1, (n_low,), generator=gen)
+            if n_low:  # log-uniform over 1..LOW_NOISE_T: as many samples at t <= 10 as at 10 < t <= 100
+                u = torch.rand((n_low,), generator=gen)
+                t[:n_low] = torch.exp(u * np.log(LOW_NOISE_T + 1)).long().clamp(1, LOW_NOISE_T)
             t = t.to(cfg.device)
             noise = torch.randn(x0.shape, generator=gen).to(cfg.device) * mask[..., None]
             a = ab[t][:, None, None]
@@ -186,7 +215,7 @@ def train_relation(
     finally:
         bar.close()
         log.close()
-    info = {"steps": steps, **recipe, "train_examples": len(data.poses), "final_loss": running,
+    info = {"steps": steps, **recipe, "positives": positives, "train_examples": len(data.poses), "final_loss": running,
             "seconds_this_run": round(time.perf_counter() - start, 1)}
     save_weights(model, weights_dir / f"{relation}.pt", info)
     return {"relation": relation, **info}
@@ -201,7 +230,10 @@ def train_relations(relations: list[str], datasets_dir, weights_dir, work_dir, c
                     jobs: int = 1):
     """Train several relations, ``jobs`` at a time (worker processes of one thread each); yields each
     summary as its model finishes. Every model is seeded on its own, so ``jobs`` changes the weights only
-    by float rounding (one thread per model instead of torch's default)."""
+    by float rounding (one thread per model instead of torch's default). In parallel, the transformers
+    (ten times the cost of an MLP) start first, so the workers finish together."""
+    if jobs > 1:
+        relations = sorted(relations, key=lambda r: spec_for(r).backbone != "transformer")
     tasks = [(rel, datasets_dir, weights_dir, work_dir, config) for rel in relations]
     if jobs <= 1:
         for task in tasks:
