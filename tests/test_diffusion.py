@@ -165,3 +165,18 @@ def test_training_keeps_only_positives_with_a_margin_from_the_classifiers_bounda
     assert satisfied(rel, sizes, positions, mask, tiers).tolist() == [True, True, False]
     assert robust(rel, sizes, positions, mask, tiers, margin=0.25, trials=16).tolist() == [False, True, False]
     assert robust(rel, sizes, positions, mask, tiers, margin=0.0).tolist() == [True, True, False]
+
+    # Training keeps the robust examples, unless fewer than half of them are (then the relation's region is
+    # thin everywhere and filtering would distort it).
+    from stackitup_drake.diffusion.nets import normalise_poses, normalise_sizes
+    from stackitup_drake.diffusion.train import Split, robust_split
+
+    def split(offsets):
+        p = np.zeros((len(offsets), 2, 3))
+        p[:, 0, 2], p[:, 1, 2], p[:, 1, 0] = 0.015, 0.045, offsets
+        return Split(normalise_poses(torch.tensor(p, dtype=torch.float32)),
+                     normalise_sizes(torch.full((len(offsets), 2, 3), 0.03)),
+                     torch.tensor([[1, 2]] * len(offsets)), torch.ones((len(offsets), 2), dtype=torch.bool))
+
+    assert len(robust_split(rel, split([0.0046, 0.009, 0.010]), 0.25, seed=0).poses) == 2
+    assert len(robust_split(rel, split([0.0046, 0.0047, 0.009]), 0.25, seed=0).poses) == 3

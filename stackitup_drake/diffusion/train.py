@@ -38,6 +38,7 @@ HELD_OUT_EVERY = 10  # structures with index % 10 == 0 are held out
 MAX_ARITY = 8  # longer rows and grids are left out of the transformers' training sets
 SHIFT_M = 0.08  # translation augmentation (metres, x and y) for relations that do not involve the table
 LOW_NOISE_T = 100  # see TrainConfig.low_noise_fraction
+ROBUST_MIN_SHARE = 0.5  # see robust_split
 
 
 # Optimiser steps per model by backbone (the shipped models' recipe): the MLPs need the extra steps for
@@ -95,11 +96,14 @@ def split_dataset(ds: RelationDataset, arity: int, held_out: bool) -> Split:
 
 def robust_split(relation: str, data: Split, margin: float, seed: int) -> Split:
     """The examples of ``data`` that satisfy ``relation`` with a margin (:func:`margin.robust`); all of
-    them where fewer than a tenth would remain, so no relation is left with a handful of examples."""
+    them where fewer than ROBUST_MIN_SHARE would remain. That happens where a relation's region is thin
+    everywhere (a compact grid's gaps must all be under EPS_REL and its fill above 0.95): cutting most of
+    its examples distorts the distribution more than the margin helps (random-split-grid-sparse, trained on
+    the robust 30 %, fell from 81 % to 58 % raw satisfaction)."""
     sizes = (data.sizes * SCALE).numpy().astype(float)
     positions = denormalise_poses(data.poses).numpy().astype(float)
     keep = robust(relation, sizes, positions, data.mask.numpy(), data.tiers.numpy(), margin, seed=seed)
-    if keep.sum() < 0.1 * len(keep):
+    if keep.sum() < ROBUST_MIN_SHARE * len(keep):
         return data
     k = torch.from_numpy(keep)
     return Split(data.poses[k], data.sizes[k], data.tiers[k], data.mask[k])
@@ -153,7 +157,8 @@ def train_relation(
     step = 0
     running = None  # smoothed loss
     recipe = {"batch_size": cfg.batch_size, "lr": cfg.lr, "low_noise_fraction": cfg.low_noise_fraction,
-              "low_noise": "log-uniform", "robust_margin": cfg.robust_margin, "seed": cfg.seed}  # a checkpoint resumes only a run of the same recipe
+              "low_noise": "log-uniform", "robust_margin": cfg.robust_margin, "robust_min_share": ROBUST_MIN_SHARE,
+              "seed": cfg.seed}  # a checkpoint resumes only a run of the same recipe
     ckpt = work_dir / f"{relation}.ckpt"
     log_path = work_dir / f"{relation}.loss.csv"
     if ckpt.exists():
