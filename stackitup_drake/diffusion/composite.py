@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from stackitup_drake.diffusion.nets import RelationDenoiser, block_offsets
+from stackitup_drake.diffusion.nets import OffsetFrame, RelationDenoiser
 
 
 @dataclass
@@ -57,18 +57,29 @@ def _linears(seq: nn.Sequential) -> list[nn.Linear]:
     return [m for m in seq if isinstance(m, nn.Linear)]
 
 
-class _stacked_encoder:
-    """G two-layer encoders (Linear, SiLU, Linear) of the same shape, run as batched products."""
+class _StackedEncoder:
+    """G pose encoders (Linear, SiLU, Linear) of the same shape, run as batched products. With offset
+    encoders as well, the two run as one encoder of twice the width: block-diagonal first layer, summed
+    second layer (the same numbers as two encoders added, with half the calls)."""
 
-    def __init__(self, encoders: list[nn.Sequential], dtype: torch.dtype):
-        layers = [_linears(e) for e in encoders]
-        self.w1 = torch.stack([p[0].weight.T for p in layers]).to(dtype)  # (G, 3, h)
-        self.b1 = torch.stack([p[0].bias for p in layers])[:, None].to(dtype)
-        self.w2 = torch.stack([p[1].weight.T for p in layers]).to(dtype)  # (G, h, h)
-        self.b2 = torch.stack([p[1].bias for p in layers])[:, None].to(dtype)
+    def __init__(self, pose: list[nn.Sequential], offset: list[nn.Sequential] | None, dtype: torch.dtype):
+        def params(encoders):
+            layers = [_linears(e) for e in encoders]
+            return ([p[0].weight.T for p in layers], [p[0].bias for p in layers],
+                    [p[1].weight.T for p in layers], [p[1].bias for p in layers])
+
+        w1, b1, w2, b2 = params(pose)
+        if offset is not None:
+            ow1, ob1, ow2, ob2 = params(offset)
+            w1 = [torch.block_diag(a, b) for a, b in zip(w1, ow1)]  # (6, 2h)
+            b1 = [torch.cat([a, b]) for a, b in zip(b1, ob1)]
+            w2 = [torch.cat([a, b]) for a, b in zip(w2, ow2)]  # (2h, h)
+            b2 = [a + b for a, b in zip(b2, ob2)]
+        self.w1, self.w2 = torch.stack(w1).to(dtype), torch.stack(w2).to(dtype)
+        self.b1, self.b2 = torch.stack(b1)[:, None].to(dtype), torch.stack(b2)[:, None].to(dtype)
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        """(G, M, 3) -> (G, M, h)"""
+        """(G, M, 3 or 6) -> (G, M, h)"""
         return torch.baddbmm(self.b2, nn.functional.silu(torch.baddbmm(self.b1, x, self.w1)), self.w2)
 
 
@@ -86,7 +97,7 @@ class _MLPGroup:
         # Per model, row = candidate * R + instance, zero-padded to ``rows``. Constant per-block features:
         # shape encoding (+ tier embedding), (G, rows, A, h).
         const = torch.zeros((g, self.rows, arity, h))
-        self.sizes = torch.zeros((g, self.rows, arity, 3))
+        block_sizes = torch.zeros((g, self.rows, arity, 3))
         self.index = torch.zeros((g, self.rows, arity), dtype=torch.long)
         self.mask = torch.zeros((g, self.rows, arity), dtype=torch.bool)
         for i, b in enumerate(batches):
@@ -95,7 +106,7 @@ class _MLPGroup:
                 feats = feats + b.model.tier_embedding(b.tiers)
             used = len(b.index) * k
             const[i, :used] = feats.repeat(k, 1, 1)
-            self.sizes[i, :used] = sizes[b.index].repeat(k, 1, 1)
+            block_sizes[i, :used] = sizes[b.index].repeat(k, 1, 1)
             self.index[i, :used] = b.index.repeat(k, 1)
             self.mask[i, :used] = b.mask.repeat(k, 1)
         counts = torch.tensor([len(b.index) for b in batches])[:, None]
@@ -104,9 +115,10 @@ class _MLPGroup:
         def stack(layer: int, which: str) -> torch.Tensor:
             return torch.stack([getattr(_linears(m.backbone)[layer], which) for m in models])
 
-        self.pose = _stacked_encoder([m.pose_encoder for m in models], dtype)
-        self.relative = models[0].spec.relative  # one group, one kind (the group key says so)
-        self.offset = _stacked_encoder([m.offset_encoder for m in models], dtype) if self.relative else None
+        relative = models[0].spec.relative  # one group, one kind (the group key says so)
+        self.encoder = _StackedEncoder([m.pose_encoder for m in models],
+                                       [m.offset_encoder for m in models] if relative else None, dtype)
+        self.offsets = OffsetFrame(block_sizes, self.mask) if relative else None
         # The first backbone layer sees [block tokens, time]: split it so the time part and the constant
         # block features are folded into a per-level bias.
         w1 = stack(0, "weight")  # (G, 4h, A*h + h)
@@ -126,10 +138,9 @@ class _MLPGroup:
         g = len(self.batches)
         cand = self.candidate
         poses = x[cand[..., None].expand_as(self.index), self.index]  # (G, rows, A, 3)
-        tokens = self.pose(poses.reshape(g, self.rows * self.arity, 3).to(self.dtype))
-        if self.offset is not None:
-            offsets = block_offsets(poses, self.sizes, self.mask)
-            tokens = tokens + self.offset(offsets.reshape(g, self.rows * self.arity, 3).to(self.dtype))
+        if self.offsets is not None:
+            poses = torch.cat([poses, self.offsets(poses)], dim=-1)
+        tokens = self.encoder(poses.reshape(g, self.rows * self.arity, -1).to(self.dtype))
         hidden = torch.baddbmm(self.bias1[t], tokens.reshape(g, self.rows, self.arity * self.h), self.w1)
         for w, b in self.rest:
             hidden = torch.baddbmm(b, nn.functional.silu(hidden), w)
@@ -160,7 +171,7 @@ class _Transformer:
         const = const + model.slot_embedding(torch.arange(a))[None]
         self.const = const.repeat(k, 1, 1).to(dtype)  # (K*R, A, h)
         self.padding = ~batch.mask.repeat(k, 1)
-        self.sizes = sizes[batch.index].repeat(k, 1, 1)  # (K*R, A, 3)
+        self.offsets = OffsetFrame(sizes[batch.index].repeat(k, 1, 1), ~self.padding)  # over (K*R, A, 3)
         time = model.time_encoder(torch.tensor(levels)).to(dtype)
         self.time = {t: time[j] for j, t in enumerate(levels)}
         # The per-step layers, in the arithmetic asked for (copies: the shared model stays float32).
@@ -174,7 +185,7 @@ class _Transformer:
         poses = x[:, self.batch.index].reshape(self.k * r, a, 3).to(self.dtype)
         tokens = self.const + self.pose_encoder(poses) + self.time[t]
         if self.offset_encoder is not None:
-            tokens = tokens + self.offset_encoder(block_offsets(poses, self.sizes, ~self.padding).to(self.dtype))
+            tokens = tokens + self.offset_encoder(self.offsets(poses).to(self.dtype))
         out = self.head(self.backbone(tokens, src_key_padding_mask=self.padding))
         return out.float().reshape(self.k, r, a, 3)
 

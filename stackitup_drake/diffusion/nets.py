@@ -123,11 +123,22 @@ def block_offsets(poses: torch.Tensor, sizes: torch.Tensor, mask: torch.Tensor) 
     extent, for blocks along the second-last axis (..., K, 3). In workspace units a cantilever's 5 mm
     overhang band is 0.015 wide; in block units it is about 0.2, so narrow bands and millimetre contacts
     stand out at low noise."""
-    m = mask[..., None].to(poses.dtype)
-    n = m.sum(dim=-2, keepdim=True).clamp(min=1)
-    centre = (poses * m).sum(dim=-2, keepdim=True) / n
-    extent = ((sizes * m).sum(dim=-2, keepdim=True) / n).clamp(min=1e-3)
-    return ((poses - centre) / extent).clamp(-MAX_OFFSET, MAX_OFFSET) * m
+    return OffsetFrame(sizes, mask)(poses)
+
+
+class OffsetFrame:
+    """:func:`block_offsets` for fixed sizes and mask, with what depends on them alone computed once."""
+
+    def __init__(self, sizes: torch.Tensor, mask: torch.Tensor):
+        m = mask[..., None].to(sizes.dtype)
+        n = m.sum(dim=-2, keepdim=True).clamp(min=1)
+        self.share = m / n  # each block's weight in its group's mean
+        self.inv_extent = 1.0 / ((sizes * m).sum(dim=-2, keepdim=True) / n).clamp(min=1e-3)
+        self.mask = m
+
+    def __call__(self, poses: torch.Tensor) -> torch.Tensor:
+        centre = (poses * self.share).sum(dim=-2, keepdim=True)
+        return ((poses - centre) * self.inv_extent).clamp(-MAX_OFFSET, MAX_OFFSET) * self.mask
 
 
 def normalise_poses(positions: torch.Tensor) -> torch.Tensor:
