@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from stackitup_drake.diffusion.margin import satisfied
 from stackitup_drake.diffusion.nets import SCALE
 from stackitup_drake.diffusion.sampler import sample_single
-from stackitup_drake.diffusion.margin import satisfied
 from stackitup_drake.diffusion.train import split_dataset
 from stackitup_drake.synth.datasets import RelationDataset
 
