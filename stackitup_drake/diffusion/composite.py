@@ -171,13 +171,15 @@ class _Transformer:
         const = const + model.slot_embedding(torch.arange(a))[None]
         self.const = const.repeat(k, 1, 1).to(dtype)  # (K*R, A, h)
         self.padding = ~batch.mask.repeat(k, 1)
-        self.offsets = OffsetFrame(sizes[batch.index].repeat(k, 1, 1), ~self.padding)  # over (K*R, A, 3)
         time = model.time_encoder(torch.tensor(levels)).to(dtype)
         self.time = {t: time[j] for j, t in enumerate(levels)}
         # The per-step layers, in the arithmetic asked for (copies: the shared model stays float32).
         self.pose_encoder, self.backbone, self.head = (
             copy.deepcopy(m).to(dtype) for m in (model.pose_encoder, model.backbone, model.head))
-        self.offset_encoder = copy.deepcopy(model.offset_encoder).to(dtype) if model.offset_encoder else None
+        self.offset_encoder = None
+        if model.offset_encoder is not None:
+            self.offset_encoder = copy.deepcopy(model.offset_encoder).to(dtype)
+            self.offsets = OffsetFrame(sizes[batch.index].repeat(k, 1, 1), ~self.padding)  # over (K*R, A, 3)
         self.dtype = dtype
 
     def __call__(self, x: torch.Tensor, t: int) -> torch.Tensor:

@@ -178,7 +178,7 @@ def train_relation(
     if step == 0:
         log.truncate(0)
         writer.writerow(["step", "loss"])
-    n_low = int(round(cfg.low_noise_fraction * cfg.batch_size))  # of each batch, at t <= LOW_NOISE_T
+    n_low = round(cfg.low_noise_fraction * cfg.batch_size)  # of each batch, at t <= LOW_NOISE_T
     bar = tqdm(total=steps, initial=step, desc=relation, disable=not progress, leave=False)
     model.train()
     try:
@@ -186,7 +186,7 @@ def train_relation(
             idx = torch.randint(len(tensors[0]), (cfg.batch_size,), generator=gen)
             x0, sizes, tiers, mask = (x[idx.to(cfg.device)] for x in tensors)
             if shift:
-                offset = (torch.rand((cfg.batch_size, 1, 3), generator=gen) * 2 - 1) * (SHIFT_M / 0.3)
+                offset = (torch.rand((cfg.batch_size, 1, 3), generator=gen) * 2 - 1) * (SHIFT_M / SCALE)
                 offset[..., 2] = 0
                 x0 = x0 + offset.to(cfg.device)
             t = torch.randint(1, T + 1, (cfg.batch_size,), generator=gen)
