@@ -109,9 +109,9 @@ def test_grounding_a_sketch_graph_with_freshly_trained_models(tmp_path):
 
 
 def test_stacked_composite_estimate_equals_one_model_call_per_instance(tmp_path):
-    """CompositeEps (stacked MLPs, precomputed encodings) gives exactly what calling each model on each
+    """CompositeEps (stacked MLPs and transformers, precomputed encodings) gives exactly what calling each model on each
     relation instance and averaging per block gives, for models with and without block-offset features."""
-    from stackitup_drake.diffusion.composite import CompositeEps
+    from stackitup_drake.diffusion.composite import CompositeEps, _TransformerGroup
     from stackitup_drake.diffusion.nets import normalise_sizes
     from stackitup_drake.diffusion.sampler import _batches, _levels
     from stackitup_drake.diffusion.train import save_weights
@@ -119,22 +119,27 @@ def test_stacked_composite_estimate_equals_one_model_call_per_instance(tmp_path)
     torch.manual_seed(0)
     for relation, relative in [("center-in", False), ("left-of", True), ("touching-along-x", True),
                                ("near-along-x", False), ("two-pillar-single-top-bridge", True),
-                               ("horizontal-aligned-in-a-line", True)]:
+                               ("horizontal-aligned-in-a-line", True), ("n-pillar-single-top-bridge", True),
+                               ("depth-aligned-in-a-line", False)]:
         model = RelationDenoiser(spec_for(relation, max_arity=5, relative=relative))
         save_weights(model, tmp_path / f"{relation}.pt", {})
     models = RelationModels(tmp_path)
-    instances = [  # MLPs of arity 1, 2 (two instance-count buckets, with and without offsets) and 3, a
-        # transformer; block 5 in none
+    instances = [  # MLPs of arity 1, 2 (two instance-count buckets, with and without offsets) and 3;
+        # transformers stacked (one with tiers, instances of different lengths) and alone; block 5 in none
         Instance("center-in", (0,)), Instance("left-of", (0, 1)), Instance("left-of", (1, 2)),
         Instance("left-of", (2, 3)), Instance("touching-along-x", (3, 4)), Instance("near-along-x", (0, 4)),
         Instance("two-pillar-single-top-bridge", (0, 1, 2), (1, 1, 2)),
-        Instance("horizontal-aligned-in-a-line", (1, 2, 3, 4)),
+        Instance("horizontal-aligned-in-a-line", (1, 2, 3, 4)), Instance("horizontal-aligned-in-a-line", (0, 3)),
+        Instance("n-pillar-single-top-bridge", (0, 1, 3, 2), (1, 1, 1, 2)),
+        Instance("n-pillar-single-top-bridge", (1, 2, 3, 4, 0), (1, 1, 1, 1, 2)), Instance("depth-aligned-in-a-line", (0, 4, 2)),
     ]
     sizes = normalise_sizes(torch.tensor([[0.05, 0.05, 0.05], [0.03, 0.03, 0.1], [0.12, 0.03, 0.03]] * 2))
     k, levels = 3, _levels(5)
     batches = _batches(models, instances)
     composite = CompositeEps(batches, sizes, k, levels, dtype=torch.float32)
     fast = CompositeEps(batches, sizes, k, levels)  # bfloat16 where the CPU has it
+    stacked = [len(part.batches) for part in composite.parts if isinstance(part, _TransformerGroup)]
+    assert sorted(stacked) == [1, 2]
     x = torch.randn((k, 6, 3), generator=torch.Generator().manual_seed(0))
     with torch.no_grad():
         for t in levels[::2]:

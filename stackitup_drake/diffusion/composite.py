@@ -6,11 +6,9 @@ arithmetic. :class:`CompositeEps` computes the same numbers with far fewer calls
 
 - everything that does not change during sampling is computed once: the shape (and tier) encodings of
   each instance's blocks, and each model's time encoding at every noise level the sampler visits;
-- MLP denoisers of the same arity (and similar instance counts) run together, their weights stacked, as
-  batched matrix products (``torch.baddbmm``) over zero-padded instance rows.
-
-Transformers run one model at a time (their fused encoder kernel is already efficient), with the same
-precomputed tokens.
+- denoisers of the same shape (and similar instance counts) run together, their weights stacked, as
+  batched matrix products (``torch.baddbmm``) over zero-padded instance rows: MLPs of one arity, and the
+  transformers, whose attention runs over each instance's own blocks.
 
 Where the CPU multiplies bfloat16 matrices natively (AMX or AVX512-BF16), the per-step layers run in
 bfloat16 with float32 accumulation: 4-6x faster products for the stacked MLPs, 1.4x for the small
@@ -20,7 +18,6 @@ everything stays float32.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 
 import torch
@@ -83,116 +80,157 @@ class _StackedEncoder:
         return torch.baddbmm(self.b2, nn.functional.silu(torch.baddbmm(self.b1, x, self.w1)), self.w2)
 
 
-class _MLPGroup:
-    """MLP denoisers of one arity and size, stacked: G models, each over its own R_g instances x K candidates."""
+class _StackedGroup:
+    """Denoisers of one shape, stacked: G models, each over its own R_g instances x K candidates, in
+    zero-padded rows (row = candidate * R_g + instance) of ``arity`` block slots. Holds what the MLP and
+    transformer groups share: the rows' blocks, their constant shape (+ tier) encodings and offset frames."""
 
-    def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, levels: list[int],
-                 dtype: torch.dtype = torch.float32):
-        self.batches = batches
-        self.k = k
+    def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, arity: int,
+                 dtype: torch.dtype):
+        self.batches, self.k, self.arity, self.dtype = batches, k, arity, dtype
         models = [b.model for b in batches]
-        arity, h = models[0].spec.arity, models[0].spec.hidden
-        self.rows = max(len(b.index) for b in batches) * k  # padded rows per model
+        h = models[0].spec.hidden
         g = len(models)
-        # Per model, row = candidate * R + instance, zero-padded to ``rows``. Constant per-block features:
-        # shape encoding (+ tier embedding), (G, rows, A, h).
-        const = torch.zeros((g, self.rows, arity, h))
+        self.rows = max(len(b.index) for b in batches) * k  # padded rows per model
+        self.const = torch.zeros((g, self.rows, arity, h))
         block_sizes = torch.zeros((g, self.rows, arity, 3))
         self.index = torch.zeros((g, self.rows, arity), dtype=torch.long)
         self.mask = torch.zeros((g, self.rows, arity), dtype=torch.bool)
         for i, b in enumerate(batches):
-            feats = b.model.shape_encoder(sizes[b.index])
+            index, mask, tiers = b.index[:, :arity], b.mask[:, :arity], b.tiers[:, :arity]
+            feats = b.model.shape_encoder(sizes[index])
             if b.model.tier_embedding is not None:
-                feats = feats + b.model.tier_embedding(b.tiers)
-            used = len(b.index) * k
-            const[i, :used] = feats.repeat(k, 1, 1)
-            block_sizes[i, :used] = sizes[b.index].repeat(k, 1, 1)
-            self.index[i, :used] = b.index.repeat(k, 1)
-            self.mask[i, :used] = b.mask.repeat(k, 1)
+                feats = feats + b.model.tier_embedding(tiers)
+            used = len(index) * k
+            self.const[i, :used] = feats.repeat(k, 1, 1)
+            block_sizes[i, :used] = sizes[index].repeat(k, 1, 1)
+            self.index[i, :used] = index.repeat(k, 1)
+            self.mask[i, :used] = mask.repeat(k, 1)
         counts = torch.tensor([len(b.index) for b in batches])[:, None]
         self.candidate = (torch.arange(self.rows) // counts).clamp(max=k - 1)  # padded rows: masked out later
-
-        def stack(layer: int, which: str) -> torch.Tensor:
-            return torch.stack([getattr(_linears(m.backbone)[layer], which) for m in models])
-
         relative = models[0].spec.relative  # one group, one kind (the group key says so)
         self.encoder = _StackedEncoder([m.pose_encoder for m in models],
                                        [m.offset_encoder for m in models] if relative else None, dtype)
         self.offsets = OffsetFrame(block_sizes, self.mask) if relative else None
-        # The first backbone layer sees [block tokens, time]: split it so the time part and the constant
-        # block features are folded into a per-level bias.
-        w1 = stack(0, "weight")  # (G, 4h, A*h + h)
-        w1_tokens, w1_time = w1[:, :, : arity * h], w1[:, :, arity * h:]
-        self.w1 = w1_tokens.transpose(1, 2)  # (G, A*h, 4h)
-        const_term = torch.bmm(const.reshape(g, self.rows, arity * h), self.w1)  # (G, rows, 4h)
-        time = torch.stack([m.time_encoder(torch.tensor(levels)) for m in models])  # (G, L, h)
-        time_term = torch.bmm(time, w1_time.transpose(1, 2)) + stack(0, "bias")[:, None]  # (G, L, 4h)
-        self.bias1 = {t: (const_term + time_term[:, j][:, None]).to(dtype) for j, t in enumerate(levels)}
-        self.rest = [(stack(i, "weight").transpose(1, 2).to(dtype), stack(i, "bias")[:, None].to(dtype))
-                     for i in (1, 2, 3)]
-        self.w1 = self.w1.to(dtype)
-        self.arity, self.h, self.dtype = arity, h, dtype
 
-    def __call__(self, x: torch.Tensor, t: int) -> torch.Tensor:
-        """(G, rows, A, 3) noise estimates for candidate poses x (K, N, 3) at level t."""
-        g = len(self.batches)
-        cand = self.candidate
-        poses = x[cand[..., None].expand_as(self.index), self.index]  # (G, rows, A, 3)
+    def _stack(self, get) -> torch.Tensor:
+        return torch.stack([get(b.model) for b in self.batches])
+
+    def _tokens(self, x: torch.Tensor) -> torch.Tensor:
+        """The pose (+ offset) encodings (G, rows * A, h) of candidate poses x (K, N, 3)."""
+        poses = x[self.candidate[..., None].expand_as(self.index), self.index]  # (G, rows, A, 3)
         if self.offsets is not None:
             poses = torch.cat([poses, self.offsets(poses)], dim=-1)
-        tokens = self.encoder(poses.reshape(g, self.rows * self.arity, -1).to(self.dtype))
-        hidden = torch.baddbmm(self.bias1[t], tokens.reshape(g, self.rows, self.arity * self.h), self.w1)
-        for w, b in self.rest:
-            hidden = torch.baddbmm(b, nn.functional.silu(hidden), w)
-        return hidden.float().reshape(g, self.rows, self.arity, 3) * self.mask[..., None]
+        return self.encoder(poses.reshape(len(self.batches), self.rows * self.arity, -1).to(self.dtype))
 
     def accumulate(self, eps: torch.Tensor, total: torch.Tensor, count: torch.Tensor) -> None:
         """Add each real instance's estimate to its blocks' totals (K, N, 3) and counts (N,)."""
         for i, b in enumerate(self.batches):
             r = len(b.index)
-            _add_estimates(b, eps[i, : r * self.k].reshape(self.k, r, self.arity, 3), total, count)
+            batch = InstanceBatch(b.model, b.index[:, :self.arity], b.mask[:, :self.arity], b.tiers)
+            _add_estimates(batch, eps[i, : r * self.k].reshape(self.k, r, self.arity, 3), total, count)
 
 
-class _Transformer:
-    """One transformer denoiser over its instances x K candidates, with the constant tokens precomputed."""
+class _MLPGroup(_StackedGroup):
+    """MLP denoisers of one arity and size, stacked."""
 
-    def __init__(self, batch: InstanceBatch, sizes: torch.Tensor, k: int, levels: list[int],
+    def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, levels: list[int],
                  dtype: torch.dtype = torch.float32):
-        model = batch.model
-        # Trailing padding slots change nothing for the real tokens (they are masked out of attention):
-        # cut them to the longest instance.
-        longest = int(batch.mask.sum(dim=1).max())
-        batch = InstanceBatch(model, batch.index[:, :longest], batch.mask[:, :longest], batch.tiers[:, :longest])
-        self.batch, self.model, self.k = batch, model, k
-        r, a = batch.index.shape
-        const = model.shape_encoder(sizes[batch.index])
-        if model.tier_embedding is not None:
-            const = const + model.tier_embedding(batch.tiers)
-        const = const + model.slot_embedding(torch.arange(a))[None]
-        self.const = const.repeat(k, 1, 1).to(dtype)  # (K*R, A, h)
-        self.padding = ~batch.mask.repeat(k, 1)
-        time = model.time_encoder(torch.tensor(levels)).to(dtype)
-        self.time = {t: time[j] for j, t in enumerate(levels)}
-        # The per-step layers, in the arithmetic asked for (copies: the shared model stays float32).
-        self.pose_encoder, self.backbone, self.head = (
-            copy.deepcopy(m).to(dtype) for m in (model.pose_encoder, model.backbone, model.head))
-        self.offset_encoder = None
-        if model.offset_encoder is not None:
-            self.offset_encoder = copy.deepcopy(model.offset_encoder).to(dtype)
-            self.offsets = OffsetFrame(sizes[batch.index].repeat(k, 1, 1), ~self.padding)  # over (K*R, A, 3)
-        self.dtype = dtype
+        arity, h = batches[0].model.spec.arity, batches[0].model.spec.hidden
+        super().__init__(batches, sizes, k, arity, dtype)
+        g = len(batches)
+
+        def stack(layer: int, which: str) -> torch.Tensor:
+            return self._stack(lambda m: getattr(_linears(m.backbone)[layer], which))
+
+        # The first backbone layer sees [block tokens, time]: split it so the time part and the constant
+        # block features are folded into a per-level bias.
+        w1 = stack(0, "weight")  # (G, 4h, A*h + h)
+        w1_tokens, w1_time = w1[:, :, : arity * h], w1[:, :, arity * h:]
+        self.w1 = w1_tokens.transpose(1, 2)  # (G, A*h, 4h)
+        const_term = torch.bmm(self.const.reshape(g, self.rows, arity * h), self.w1)  # (G, rows, 4h)
+        time = self._stack(lambda m: m.time_encoder(torch.tensor(levels)))  # (G, L, h)
+        time_term = torch.bmm(time, w1_time.transpose(1, 2)) + stack(0, "bias")[:, None]  # (G, L, 4h)
+        self.bias1 = {t: (const_term + time_term[:, j][:, None]).to(dtype) for j, t in enumerate(levels)}
+        self.rest = [(stack(i, "weight").transpose(1, 2).to(dtype), stack(i, "bias")[:, None].to(dtype))
+                     for i in (1, 2, 3)]
+        self.w1 = self.w1.to(dtype)
+        self.h = h
 
     def __call__(self, x: torch.Tensor, t: int) -> torch.Tensor:
-        r, a = self.batch.index.shape
-        poses = x[:, self.batch.index].reshape(self.k * r, a, 3).to(self.dtype)
-        tokens = self.const + self.pose_encoder(poses) + self.time[t]
-        if self.offset_encoder is not None:
-            tokens = tokens + self.offset_encoder(self.offsets(poses).to(self.dtype))
-        out = self.head(self.backbone(tokens, src_key_padding_mask=self.padding))
-        return out.float().reshape(self.k, r, a, 3)
+        """(G, rows, A, 3) noise estimates for candidate poses x (K, N, 3) at level t."""
+        g = len(self.batches)
+        tokens = self._tokens(x)
+        hidden = torch.baddbmm(self.bias1[t], tokens.reshape(g, self.rows, self.arity * self.h), self.w1)
+        for w, b in self.rest:
+            hidden = torch.baddbmm(b, nn.functional.silu(hidden), w)
+        return hidden.float().reshape(g, self.rows, self.arity, 3) * self.mask[..., None]
 
-    def accumulate(self, eps: torch.Tensor, total: torch.Tensor, count: torch.Tensor) -> None:
-        _add_estimates(self.batch, eps, total, count)
+
+class _TransformerGroup(_StackedGroup):
+    """Transformer denoisers of one size (pre-norm encoder layers, ReLU feed-forward), stacked: every
+    linear layer runs as one batched product over the G models, attention over each instance's own
+    blocks. Trailing padding slots are cut to the longest instance: masked out of attention, they change
+    nothing for the real blocks."""
+
+    def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, levels: list[int],
+                 dtype: torch.dtype = torch.float32):
+        longest = max(int(b.mask.sum(dim=1).max()) for b in batches)
+        super().__init__(batches, sizes, k, longest, dtype)
+        self.const = (self.const + self._stack(lambda m: m.slot_embedding.weight[:longest])[:, None]).to(dtype)
+        times = self._stack(lambda m: m.time_encoder(torch.tensor(levels)))  # (G, L, h)
+        self.time = {t: times[:, j][:, None, None].to(dtype) for j, t in enumerate(levels)}
+        # Attend to the real blocks of each row; a padded row attends to all (its output is discarded, and
+        # a row with nothing to attend to would give NaN).
+        attend = self.mask | ~self.mask.any(dim=-1, keepdim=True)
+        self.attend = attend.reshape(-1, 1, 1, longest)
+        self.heads = batches[0].model.spec.heads
+
+        def linear(get) -> tuple[torch.Tensor, torch.Tensor]:
+            return (self._stack(lambda m: get(m).weight.T).to(dtype),
+                    self._stack(lambda m: get(m).bias)[:, None].to(dtype))
+
+        def norm(get) -> tuple[torch.Tensor, torch.Tensor, float]:
+            w, b = (self._stack(lambda m: getattr(get(m), which))[:, None, None].to(dtype) for which in ("weight", "bias"))
+            return w, b, get(batches[0].model).eps  # (G, 1, 1, h)
+
+        self.layers = []
+        for i in range(batches[0].model.spec.layers):
+            def layer(m, i=i):
+                return m.backbone.layers[i]
+            for b in batches:
+                assert layer(b.model).norm_first and layer(b.model).activation_relu_or_gelu == 1
+            attn_in = (self._stack(lambda m: layer(m).self_attn.in_proj_weight.T).to(dtype),
+                       self._stack(lambda m: layer(m).self_attn.in_proj_bias)[:, None].to(dtype))
+            self.layers.append((norm(lambda m: layer(m).norm1), attn_in, linear(lambda m: layer(m).self_attn.out_proj),
+                                norm(lambda m: layer(m).norm2), linear(lambda m: layer(m).linear1),
+                                linear(lambda m: layer(m).linear2)))
+        head_linears = [lambda m, j=j: _linears(m.head)[j] for j in (0, 1)]
+        self.head = (norm(lambda m: m.head[0]), linear(head_linears[0]), linear(head_linears[1]))
+
+    @staticmethod
+    def _norm(x: torch.Tensor, params) -> torch.Tensor:
+        w, b, eps = params
+        return nn.functional.layer_norm(x, x.shape[-1:], eps=eps) * w + b
+
+    def __call__(self, x: torch.Tensor, t: int) -> torch.Tensor:
+        """(G, rows, A, 3) noise estimates for candidate poses x (K, N, 3) at level t."""
+        g, rows, a = len(self.batches), self.rows, self.arity
+        h = self.const.shape[-1]
+        d = h // self.heads
+        tokens = self.const + self._tokens(x).reshape(g, rows, a, h) + self.time[t]
+        for norm1, (w_in, b_in), (w_out, b_out), norm2, (w1, b1), (w2, b2) in self.layers:
+            qkv = torch.baddbmm(b_in, self._norm(tokens, norm1).reshape(g, rows * a, h), w_in)
+            q, k, v = qkv.reshape(g * rows, a, 3, self.heads, d).permute(2, 0, 3, 1, 4)
+            att = nn.functional.scaled_dot_product_attention(q, k, v, attn_mask=self.attend)
+            att = att.transpose(1, 2).reshape(g, rows * a, h)
+            tokens = tokens + torch.baddbmm(b_out, att, w_out).reshape(g, rows, a, h)
+            y = self._norm(tokens, norm2).reshape(g, rows * a, h)
+            tokens = tokens + torch.baddbmm(b2, torch.relu(torch.baddbmm(b1, y, w1)), w2).reshape(g, rows, a, h)
+        norm, (w1, b1), (w2, b2) = self.head
+        y = self._norm(tokens, norm).reshape(g, rows * a, h)
+        out = torch.baddbmm(b2, nn.functional.silu(torch.baddbmm(b1, y, w1)), w2)
+        return out.float().reshape(g, rows, a, 3) * self.mask[..., None]
 
 
 class CompositeEps:
@@ -204,18 +242,16 @@ class CompositeEps:
     def __init__(self, batches: list[InstanceBatch], sizes: torch.Tensor, k: int, levels: list[int],
                  dtype: torch.dtype | None = None):
         dtype = dtype or fast_dtype()
-        self.parts: list[_MLPGroup | _Transformer] = []
-        groups: dict[tuple[int, int, bool, int], list[InstanceBatch]] = {}
+        groups: dict[tuple, list[InstanceBatch]] = {}
         for b in batches:
-            if b.model.spec.backbone == "mlp":
-                # Stack models of one shape whose instance counts are within a factor of two, so that
-                # padding at most doubles the rows.
-                bucket = (len(b.index) - 1).bit_length()
-                spec = b.model.spec
-                groups.setdefault((spec.arity, spec.hidden, spec.relative, bucket), []).append(b)
-            else:
-                self.parts.append(_Transformer(b, sizes, k, levels, dtype))
-        self.parts += [_MLPGroup(group, sizes, k, levels, dtype) for group in groups.values()]
+            # Stack models of one shape whose instance counts are within a factor of two, so that padding
+            # at most doubles the rows.
+            bucket = (len(b.index) - 1).bit_length()
+            spec = b.model.spec
+            key = (spec.backbone, spec.arity, spec.hidden, spec.layers, spec.heads, spec.relative, bucket)
+            groups.setdefault(key, []).append(b)
+        self.parts = [(_MLPGroup if key[0] == "mlp" else _TransformerGroup)(group, sizes, k, levels, dtype)
+                      for key, group in groups.items()]
         self.n = len(sizes)
 
     @torch.no_grad()
