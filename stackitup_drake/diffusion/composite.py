@@ -43,13 +43,6 @@ def fast_dtype() -> torch.dtype:
     return torch.bfloat16 if native else torch.float32
 
 
-def _add_estimates(batch: InstanceBatch, eps: torch.Tensor, total: torch.Tensor, count: torch.Tensor) -> None:
-    """Add one relation type's estimates (K, R, A, 3) to its blocks' totals (K, N, 3) and counts (N,)."""
-    flat = batch.index[batch.mask]
-    total.index_add_(1, flat, eps[:, batch.mask])
-    count.index_add_(0, flat, torch.ones(len(flat), dtype=count.dtype))
-
-
 def _linears(seq: nn.Sequential) -> list[nn.Linear]:
     return [m for m in seq if isinstance(m, nn.Linear)]
 
@@ -108,6 +101,8 @@ class _StackedGroup:
             self.mask[i, :used] = mask.repeat(k, 1)
         counts = torch.tensor([len(b.index) for b in batches])[:, None]
         self.candidate = (torch.arange(self.rows) // counts).clamp(max=k - 1)  # padded rows: masked out later
+        # Where each real block slot's estimate goes in the candidates' totals, flattened (K * N).
+        self.target = (self.candidate[..., None] * len(sizes) + self.index)[self.mask]
         relative = models[0].spec.relative  # one group, one kind (the group key says so)
         self.encoder = _StackedEncoder([m.pose_encoder for m in models],
                                        [m.offset_encoder for m in models] if relative else None, dtype)
@@ -123,12 +118,9 @@ class _StackedGroup:
             poses = torch.cat([poses, self.offsets(poses)], dim=-1)
         return self.encoder(poses.reshape(len(self.batches), self.rows * self.arity, -1).to(self.dtype))
 
-    def accumulate(self, eps: torch.Tensor, total: torch.Tensor, count: torch.Tensor) -> None:
-        """Add each real instance's estimate to its blocks' totals (K, N, 3) and counts (N,)."""
-        for i, b in enumerate(self.batches):
-            r = len(b.index)
-            batch = InstanceBatch(b.model, b.index[:, :self.arity], b.mask[:, :self.arity], b.tiers)
-            _add_estimates(batch, eps[i, : r * self.k].reshape(self.k, r, self.arity, 3), total, count)
+    def accumulate(self, eps: torch.Tensor, total: torch.Tensor) -> None:
+        """Add the real block slots' estimates eps (G, rows, A, 3) to their candidates' totals (K, N, 3)."""
+        total.view(-1, 3).index_add_(0, self.target, eps[self.mask])
 
 
 class _MLPGroup(_StackedGroup):
@@ -252,15 +244,17 @@ class CompositeEps:
             groups.setdefault(key, []).append(b)
         self.parts = [(_MLPGroup if key[0] == "mlp" else _TransformerGroup)(group, sizes, k, levels, dtype)
                       for key, group in groups.items()]
-        self.n = len(sizes)
+        count = torch.zeros(len(sizes))  # relation instances per block
+        for b in batches:
+            count.index_add_(0, b.index[b.mask], torch.ones(int(b.mask.sum())))
+        self.lonely = count == 0
+        self.weight = 1.0 / count.clamp(min=1)[None, :, None]
 
     @torch.no_grad()
     def __call__(self, x: torch.Tensor, t: int, sigma: float) -> torch.Tensor:
         total = torch.zeros_like(x)
-        count = torch.zeros((self.n,), dtype=x.dtype)
         for part in self.parts:
-            part.accumulate(part(x, t), total, count)
-        lonely = count == 0
-        out = total / count.clamp(min=1)[None, :, None]
-        out[:, lonely] = sigma * x[:, lonely]
+            part.accumulate(part(x, t), total)
+        out = total * self.weight
+        out[:, self.lonely] = sigma * x[:, self.lonely]
         return out
