@@ -185,3 +185,33 @@ def test_training_keeps_only_positives_with_a_margin_from_the_classifiers_bounda
 
     assert len(robust_split(rel, split([0.0046, 0.009, 0.010]), 0.25, seed=0).poses) == 2
     assert len(robust_split(rel, split([0.0046, 0.0047, 0.009]), 0.25, seed=0).poses) == 3
+
+
+def test_vectorised_satisfaction_of_fixed_arity_relations_matches_the_classifiers():
+    """satisfied() checks pair and table relations in one vectorised call; it must give what each example's
+    classifier gives, on boxes that satisfy and violate each relation."""
+    from stackitup_drake.diffusion.margin import satisfied
+    from stackitup_drake.relations import relation_holds
+
+    rng = np.random.default_rng(0)
+    n = 400
+    sizes = rng.choice([0.03, 0.05, 0.1], size=(n, 2, 3))
+    positions = np.zeros((n, 2, 3))
+    positions[:, 0, 2] = sizes[:, 0, 2] / 2
+    # The second block beside, on top of, or near the first, with small offsets, so every relation is met
+    # by some examples and missed by others.
+    positions[:, 1] = positions[:, 0] + rng.choice([-1, 0, 1], size=(n, 3)) * (sizes[:, 0] + sizes[:, 1]) / 2
+    positions[:, 1] += rng.normal(0, 1, size=(n, 3)) * [0.006, 0.006, 0.0005]
+    positions[:, 1, 2] = np.maximum(positions[:, 1, 2], sizes[:, 1, 2] / 2)
+    swap = rng.random(n) < 0.5  # either argument on top
+    sizes[swap], positions[swap] = sizes[swap][:, ::-1], positions[swap][:, ::-1]
+    mask, tiers = np.ones((n, 2), dtype=bool), np.zeros((n, 2), dtype=int)
+    for relation in ["left-of", "touching-along-x", "supported-by-partially", "vertical-aligned-left", "near-along-y"]:
+        lo, hi = positions - sizes / 2, positions + sizes / 2
+        expected = [relation_holds(relation, lo[i], hi[i]) for i in range(n)]
+        got = satisfied(relation, sizes, positions, mask, tiers)
+        assert got.tolist() == expected and 0 < sum(expected) < n, relation
+    one = (sizes[:, :1], positions[:, :1], mask[:, :1], tiers[:, :1])
+    for relation in ["center-in", "left-in"]:
+        lo, hi = one[1] - one[0] / 2, one[1] + one[0] / 2
+        assert satisfied(relation, *one).tolist() == [relation_holds(relation, lo[i], hi[i]) for i in range(n)]

@@ -13,12 +13,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from stackitup_drake.relations import STABILITY_PATTERNS, pattern_holds, relation_holds
+from stackitup_drake.relations import GEOMETRIC_RELATIONS, STABILITY_PATTERNS, pattern_holds, relation_holds
+from stackitup_drake.relations.geometric import pair_holds, table_holds
 from stackitup_drake.relations.tolerances import EPS_REL
 
 
 def satisfied(relation: str, sizes: np.ndarray, positions: np.ndarray, mask: np.ndarray, tiers: np.ndarray) -> np.ndarray:
     """(B,) bool: does each example (sizes and centroids (B, K, 3), mask and tiers (B, K)) satisfy ``relation``?"""
+    rel = GEOMETRIC_RELATIONS.get(relation)
+    arity = {"pair": 2, "table": 1}.get(rel.kind) if rel else None
+    if arity and mask.shape[1] == arity and mask.all():  # fixed arity: one vectorised classifier call
+        lo, hi = positions - sizes / 2, positions + sizes / 2
+        if arity == 2:
+            return np.asarray(pair_holds(relation, lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]), dtype=bool)
+        return np.asarray(table_holds(relation, lo[:, 0], hi[:, 0]), dtype=bool)
     out = np.zeros(len(sizes), dtype=bool)
     for i in range(len(sizes)):
         k = mask[i]
