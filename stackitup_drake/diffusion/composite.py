@@ -178,27 +178,34 @@ class _TransformerGroup(_StackedGroup):
         self.attend = attend.reshape(-1, 1, 1, longest)
         self.heads = batches[0].model.spec.heads
 
-        def linear(get) -> tuple[torch.Tensor, torch.Tensor]:
-            return (self._stack(lambda m: get(m).weight.T).to(dtype),
-                    self._stack(lambda m: get(m).bias)[:, None].to(dtype))
+        models = [b.model for b in batches]
 
-        def norm(get) -> tuple[torch.Tensor, torch.Tensor, float]:
-            w, b = (self._stack(lambda m: getattr(get(m), which))[:, None, None].to(dtype) for which in ("weight", "bias"))
-            return w, b, get(batches[0].model).eps  # (G, 1, 1, h)
+        def affine(weights: list[torch.Tensor], biases: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+            """A linear layer per model as (G, in, out) weights and (G, 1, out) biases."""
+            return torch.stack([w.T for w in weights]).to(dtype), torch.stack(biases)[:, None].to(dtype)
+
+        def linear(layers: list[nn.Linear]) -> tuple[torch.Tensor, torch.Tensor]:
+            return affine([m.weight for m in layers], [m.bias for m in layers])
+
+        def norm(norms: list[nn.LayerNorm]) -> tuple[torch.Tensor, torch.Tensor, float]:
+            w, b = (torch.stack([getattr(m, which) for m in norms])[:, None, None].to(dtype) for which in ("weight", "bias"))
+            return w, b, norms[0].eps  # (G, 1, 1, h)
 
         self.layers = []
-        for i in range(batches[0].model.spec.layers):
-            def layer(m, i=i):
-                return m.backbone.layers[i]
-            for b in batches:
-                assert layer(b.model).norm_first and layer(b.model).activation_relu_or_gelu == 1
-            attn_in = (self._stack(lambda m: layer(m).self_attn.in_proj_weight.T).to(dtype),
-                       self._stack(lambda m: layer(m).self_attn.in_proj_bias)[:, None].to(dtype))
-            self.layers.append((norm(lambda m: layer(m).norm1), attn_in, linear(lambda m: layer(m).self_attn.out_proj),
-                                norm(lambda m: layer(m).norm2), linear(lambda m: layer(m).linear1),
-                                linear(lambda m: layer(m).linear2)))
-        head_linears = [lambda m, j=j: _linears(m.head)[j] for j in (0, 1)]
-        self.head = (norm(lambda m: m.head[0]), linear(head_linears[0]), linear(head_linears[1]))
+        for i in range(models[0].spec.layers):
+            layers = [m.backbone.layers[i] for m in models]
+            assert all(layer.norm_first and layer.activation_relu_or_gelu == 1 for layer in layers)  # pre-norm, ReLU
+            attn = [layer.self_attn for layer in layers]
+            self.layers.append((
+                norm([layer.norm1 for layer in layers]),
+                affine([a.in_proj_weight for a in attn], [a.in_proj_bias for a in attn]),
+                linear([a.out_proj for a in attn]),
+                norm([layer.norm2 for layer in layers]),
+                linear([layer.linear1 for layer in layers]),
+                linear([layer.linear2 for layer in layers]),
+            ))
+        head_layers = [_linears(m.head) for m in models]
+        self.head = (norm([m.head[0] for m in models]), linear([h[0] for h in head_layers]), linear([h[1] for h in head_layers]))
 
     @staticmethod
     def _norm(x: torch.Tensor, params) -> torch.Tensor:
