@@ -109,8 +109,9 @@ def test_grounding_a_sketch_graph_with_freshly_trained_models(tmp_path):
 
 
 def test_stacked_composite_estimate_equals_one_model_call_per_instance(tmp_path):
-    """CompositeEps (stacked MLPs and transformers, precomputed encodings) gives exactly what calling each model on each
-    relation instance and averaging per block gives, for models with and without block-offset features."""
+    """CompositeEps (stacked MLPs and transformers, precomputed encodings) gives exactly what calling each
+    model on each relation instance and averaging per block gives, for models with and without block-offset
+    features."""
     from stackitup_drake.diffusion.composite import CompositeEps, _TransformerGroup
     from stackitup_drake.diffusion.nets import normalise_sizes
     from stackitup_drake.diffusion.sampler import _batches, _levels
@@ -131,7 +132,8 @@ def test_stacked_composite_estimate_equals_one_model_call_per_instance(tmp_path)
         Instance("two-pillar-single-top-bridge", (0, 1, 2), (1, 1, 2)),
         Instance("horizontal-aligned-in-a-line", (1, 2, 3, 4)), Instance("horizontal-aligned-in-a-line", (0, 3)),
         Instance("n-pillar-single-top-bridge", (0, 1, 3, 2), (1, 1, 1, 2)),
-        Instance("n-pillar-single-top-bridge", (1, 2, 3, 4, 0), (1, 1, 1, 1, 2)), Instance("depth-aligned-in-a-line", (0, 4, 2)),
+        Instance("n-pillar-single-top-bridge", (1, 2, 3, 4, 0), (1, 1, 1, 1, 2)),
+        Instance("depth-aligned-in-a-line", (0, 4, 2)),
     ]
     sizes = normalise_sizes(torch.tensor([[0.05, 0.05, 0.05], [0.03, 0.03, 0.1], [0.12, 0.03, 0.03]] * 2))
     k, levels = 3, _levels(5)

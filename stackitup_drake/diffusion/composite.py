@@ -188,7 +188,8 @@ class _TransformerGroup(_StackedGroup):
             return affine([m.weight for m in layers], [m.bias for m in layers])
 
         def norm(norms: list[nn.LayerNorm]) -> tuple[torch.Tensor, torch.Tensor, float]:
-            w, b = (torch.stack([getattr(m, which) for m in norms])[:, None, None].to(dtype) for which in ("weight", "bias"))
+            w, b = (torch.stack([getattr(m, which) for m in norms])[:, None, None].to(dtype)
+                    for which in ("weight", "bias"))
             return w, b, norms[0].eps  # (G, 1, 1, h)
 
         self.layers = []
@@ -205,7 +206,8 @@ class _TransformerGroup(_StackedGroup):
                 linear([layer.linear2 for layer in layers]),
             ))
         head_layers = [_linears(m.head) for m in models]
-        self.head = (norm([m.head[0] for m in models]), linear([h[0] for h in head_layers]), linear([h[1] for h in head_layers]))
+        self.head = (norm([m.head[0] for m in models]), linear([h[0] for h in head_layers]),
+                     linear([h[1] for h in head_layers]))
 
     @staticmethod
     def _norm(x: torch.Tensor, params) -> torch.Tensor:
