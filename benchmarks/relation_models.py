@@ -3,7 +3,9 @@ their relation, by its classifier, on held-out geometries (structures not seen i
 
     python benchmarks/relation_models.py [--datasets out/datasets] [--weights DIR] [--n 500] [--levels 100]
 
-Target: >= 95 % for every relation.
+Target: >= 95 % for every relation. Two more columns split the held-out examples by whether they satisfy
+their relation with the training margin themselves (``margin.robust``: the filter that keeps knife-edge
+positives out of training): their share, and the models' rate on them.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import argparse
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from stackitup_drake.diffusion.evaluate import held_out_satisfaction
@@ -31,21 +34,26 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(2)
     models = RelationModels(args.weights)
-    rates = {}
-    print(f"{'relation':<36}{'model':>12}{'held-out satisfied':>20}{'seconds':>9}")
+    rates, robust = {}, {}
+    print(f"{'relation':<36}{'model':>12}{'held-out satisfied':>20}{'robust share':>14}{'on robust':>11}{'seconds':>9}")
     for rel in args.relations or ALL_RELATIONS:
         if rel not in models:
             print(f"{rel:<36}{'(no weights)':>12}")
             continue
         start = time.perf_counter()
         model = models[rel]
-        rate = held_out_satisfaction(model, RelationDataset.load(args.datasets / f"{rel}.npz"), args.n, args.seed,
-                                     args.levels)
-        rates[rel] = rate
-        print(f"{rel:<36}{model.spec.backbone:>12}{rate:>20.1%}{time.perf_counter() - start:>9.1f}", flush=True)
+        res = held_out_satisfaction(model, RelationDataset.load(args.datasets / f"{rel}.npz"), args.n, args.seed,
+                                    args.levels)
+        rates[rel] = res.satisfied
+        robust[rel] = res.satisfied_on_robust
+        print(f"{rel:<36}{model.spec.backbone:>12}{res.satisfied:>20.1%}{res.robust_share:>14.0%}"
+              f"{res.satisfied_on_robust:>11.1%}{time.perf_counter() - start:>9.1f}", flush=True)
     if rates:
         below = [r for r, v in rates.items() if v < 0.95]
         print(f"\n{len(rates)} models; mean {sum(rates.values()) / len(rates):.1%}; min {min(rates.values()):.1%}; "
+              f"below 95 %: {', '.join(below) or 'none'}")
+        below = [r for r, v in robust.items() if v < 0.95]
+        print(f"on the robust held-out examples: mean {np.nanmean(list(robust.values())):.1%}; "
               f"below 95 %: {', '.join(below) or 'none'}")
 
 

@@ -32,6 +32,22 @@ def test_transformer_respects_the_padding_mask():
     assert torch.allclose(a[0, :3], b[0, :3], atol=1e-5) and torch.all(b[0, 3:] == 0)
 
 
+def test_transformer_batches_hold_one_block_count_and_weight_every_block_alike():
+    from stackitup_drake.diffusion.train import BatchSampler
+
+    lengths = torch.tensor([2] * 600 + [3] * 300 + [5] * 100)  # mean 2.6 blocks
+    mask = torch.arange(6)[None] < lengths[:, None]
+    batches = BatchSampler(mask, 32, by_length=True, gen=torch.Generator().manual_seed(0))
+    seen = {2: 0, 3: 0, 5: 0}
+    for _ in range(2000):
+        idx, slots, weight = batches()
+        assert torch.all(lengths[idx] == slots) and abs(weight - slots / 2.6) < 1e-6
+        seen[slots] += 1
+    assert abs(seen[2] / 2000 - 0.6) < 0.04 and abs(seen[3] / 2000 - 0.3) < 0.04 and abs(seen[5] / 2000 - 0.1) < 0.03
+    idx, slots, weight = BatchSampler(mask, 32, by_length=False, gen=torch.Generator().manual_seed(0))()
+    assert len(idx) == 32 and slots is None and weight == 1.0  # MLPs: plain uniform batches
+
+
 def test_tiny_training_run_learns_resumes_and_samples(tmp_path):
     lib = BlockLibrary.default()
     build_datasets(lib, tmp_path / "data", min_per_relation=3, workers=1, batch_size=20, progress=False)
@@ -173,8 +189,8 @@ def test_training_keeps_only_positives_with_a_margin_from_the_classifiers_bounda
     assert robust(rel, sizes, positions, mask, tiers, margin=0.25, trials=16).tolist() == [False, True, False]
     assert robust(rel, sizes, positions, mask, tiers, margin=0.0).tolist() == [True, True, False]
 
-    # Training keeps the robust examples, unless fewer than half of them are (then the relation's region is
-    # thin everywhere and filtering would distort it).
+    # Training keeps the examples robust to the largest margin that keeps at least half of them; all of them
+    # where no margin does (then the relation's region is thin everywhere and filtering would distort it).
     from stackitup_drake.diffusion.nets import normalise_poses, normalise_sizes
     from stackitup_drake.diffusion.train import Split, robust_split
 
@@ -185,8 +201,17 @@ def test_training_keeps_only_positives_with_a_margin_from_the_classifiers_bounda
                      normalise_sizes(torch.full((len(offsets), 2, 3), 0.03)),
                      torch.tensor([[1, 2]] * len(offsets)), torch.ones((len(offsets), 2), dtype=torch.bool))
 
-    assert len(robust_split(rel, split([0.0046, 0.009, 0.010]), 0.25, seed=0).poses) == 2
-    assert len(robust_split(rel, split([0.0046, 0.0047, 0.009]), 0.25, seed=0).poses) == 3
+    kept, margin = robust_split(rel, split([0.0046, 0.009, 0.010]), (0.25,), seed=0)
+    assert len(kept.poses) == 2 and margin == 0.25
+    kept, margin = robust_split(rel, split([0.0046, 0.0047, 0.009]), (0.25,), seed=0)
+    assert len(kept.poses) == 3 and margin == 0.0
+    # Two blocks move by up to 2 x margin x 4.5 mm relative to each other: a 9.75 mm overhang keeps its
+    # cantilever (4.5-15 mm) under any nudge of margin 0.5, 7 mm under any of 0.25 (under 0.5 in ~43 % of
+    # cases), 4.6 mm under almost none.
+    kept, margin = robust_split(rel, split([0.00975] * 10 + [0.0046] * 5), (0.5, 0.25), seed=0)
+    assert len(kept.poses) == 10 and margin == 0.5
+    kept, margin = robust_split(rel, split([0.00975] * 10 + [0.007] * 40 + [0.0046] * 30), (0.5, 0.25), seed=0)
+    assert 50 <= len(kept.poses) <= 52 and margin == 0.25
 
 
 def test_vectorised_satisfaction_of_fixed_arity_relations_matches_the_classifiers():

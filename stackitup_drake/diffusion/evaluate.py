@@ -2,25 +2,41 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 
-from stackitup_drake.diffusion.margin import satisfied
-from stackitup_drake.diffusion.nets import SCALE
+from stackitup_drake.diffusion.margin import robust, satisfied
+from stackitup_drake.diffusion.nets import SCALE, denormalise_poses
 from stackitup_drake.diffusion.sampler import sample_single
 from stackitup_drake.diffusion.train import split_dataset
 from stackitup_drake.synth.datasets import RelationDataset
 
 
-def held_out_satisfaction(model, dataset: RelationDataset, n: int = 500, seed: int = 0, levels: int = 100) -> float:
-    """Fraction of raw samples (for held-out geometries) that satisfy the model's relation."""
+@dataclass
+class HeldOutResult:
+    satisfied: float  # share of raw samples that satisfy the relation, over all held-out examples drawn
+    robust_share: float  # share of those examples that satisfy it with the training margin themselves
+    satisfied_on_robust: float  # the satisfied share over those examples alone (nan if none)
+
+
+def held_out_satisfaction(model, dataset: RelationDataset, n: int = 500, seed: int = 0, levels: int = 100,
+                          margin: float = 0.25) -> HeldOutResult:
+    """Raw samples (for held-out geometries) checked by the model's relation classifier. Also split by
+    whether the held-out example itself keeps its relation under nudges of ``margin`` (the training
+    filter, :func:`margin.robust`): an example that holds only on a classifier's knife edge is a geometry
+    the generator should not have produced, and one the filter keeps out of training."""
     split = split_dataset(dataset, model.spec.arity, held_out=True)
     if len(split.sizes) == 0:
-        return float("nan")
+        return HeldOutResult(float("nan"), float("nan"), float("nan"))
     rng = np.random.default_rng(seed)
     idx = rng.choice(len(split.sizes), size=min(n, len(split.sizes)), replace=False)
-    sizes = (split.sizes[idx] * SCALE).numpy()
+    sizes = (split.sizes[idx] * SCALE).numpy().astype(float)
     mask, tiers = split.mask[idx].numpy(), split.tiers[idx].numpy()
     with torch.no_grad():
         pos = sample_single(model, sizes, mask, tiers, levels=levels, seed=seed)
-    return float(satisfied(model.spec.relation, sizes, pos, mask, tiers).mean())
+    ok = satisfied(model.spec.relation, sizes, pos, mask, tiers)
+    truth = denormalise_poses(split.poses[idx]).numpy().astype(float)
+    keep = robust(model.spec.relation, sizes, truth, mask, tiers, margin, seed=seed)
+    return HeldOutResult(float(ok.mean()), float(keep.mean()), float(ok[keep].mean()) if keep.any() else float("nan"))

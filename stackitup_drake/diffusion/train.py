@@ -42,8 +42,9 @@ ROBUST_MIN_SHARE = 0.5  # see robust_split
 
 
 # Optimiser steps per model by backbone (the shipped models' recipe): the MLPs need the extra steps for
-# their millimetre contacts; a transformer step costs about ten MLP steps.
-DEFAULT_STEPS = {"mlp": 12000, "transformer": 6000}
+# their millimetre contacts (24000 gave cantilever nothing more); a transformer step costs several MLP
+# steps, and n-base-m-overhead-pyramid gained 5 points from 6000 to 12000.
+DEFAULT_STEPS = {"mlp": 12000, "transformer": 9000}
 
 
 @dataclass
@@ -61,8 +62,9 @@ class TrainConfig:
     # mm); uniform t spends 1 % of training there.
     low_noise_fraction: float = 0.5
     # Train only on the examples that keep their relation when every block is nudged by this fraction of
-    # the classifiers' tolerance (see margin.py); 0 trains on every positive.
-    robust_margin: float = 0.25
+    # the classifiers' tolerance (see margin.py): the first margin that keeps enough of them (robust_split);
+    # () trains on every positive.
+    robust_margins: tuple[float, ...] = (0.5, 0.25)
 
 
 @dataclass
@@ -94,19 +96,51 @@ def split_dataset(ds: RelationDataset, arity: int, held_out: bool) -> Split:
     )
 
 
-def robust_split(relation: str, data: Split, margin: float, seed: int) -> Split:
-    """The examples of ``data`` that satisfy ``relation`` with a margin (:func:`margin.robust`); all of
-    them where fewer than ROBUST_MIN_SHARE would remain. That happens where a relation's region is thin
+def robust_split(relation: str, data: Split, margins: tuple[float, ...], seed: int) -> tuple[Split, float]:
+    """The examples of ``data`` that satisfy ``relation`` with a margin (:func:`margin.robust`), for the
+    first of ``margins`` (largest first) that keeps at least ROBUST_MIN_SHARE of them; all of them (margin
+    0) where none does. The larger margin matters where a relation's band is narrow: a cantilever's
+    overhang must lie between EPS_REL and about twice that, and its model, trained at margin 0.5, satisfies
+    it 95.7 % of the time, against 92.7 % at 0.25. Keeping at least half matters where a region is thin
     everywhere (a compact grid's gaps must all be under EPS_REL and its fill above 0.95): cutting most of
     its examples distorts the distribution more than the margin helps (random-split-grid-sparse, trained on
-    the robust 30 %, fell from 81 % to 58 % raw satisfaction)."""
+    the robust 30 %, fell from 81 % to 58 % raw satisfaction). Returns the kept examples and the margin."""
     sizes = (data.sizes * SCALE).numpy().astype(float)
     positions = denormalise_poses(data.poses).numpy().astype(float)
-    keep = robust(relation, sizes, positions, data.mask.numpy(), data.tiers.numpy(), margin, seed=seed)
-    if keep.sum() < ROBUST_MIN_SHARE * len(keep):
-        return data
-    k = torch.from_numpy(keep)
-    return Split(data.poses[k], data.sizes[k], data.tiers[k], data.mask[k])
+    mask, tiers = data.mask.numpy(), data.tiers.numpy()
+    for margin in margins:
+        keep = robust(relation, sizes, positions, mask, tiers, margin, seed=seed)
+        if keep.sum() >= ROBUST_MIN_SHARE * len(keep):
+            k = torch.from_numpy(keep)
+            return Split(data.poses[k], data.sizes[k], data.tiers[k], data.mask[k]), margin
+    return data, 0.0
+
+
+class BatchSampler:
+    """Random training batches. For a transformer, every batch holds examples of one block count, cut to
+    that many slots: a batch is drawn from count n with probability n's share of the examples, so each
+    example is as likely as under uniform sampling, but no step pays for padding (the transformers'
+    examples average 2.5-5.5 blocks of their 5-8 slots; padded batches cost 1.5-2.8 times as much). Each
+    batch's loss, a mean over its blocks, is weighted by n / (mean block count), so that the expected
+    gradient is that of padded batches: every block counts the same."""
+
+    def __init__(self, mask: torch.Tensor, batch_size: int, by_length: bool, gen: torch.Generator):
+        self.batch_size, self.gen = batch_size, gen
+        lengths = mask.sum(dim=1)
+        counts = torch.bincount(lengths) if by_length else torch.zeros(0, dtype=torch.long)
+        self.lengths = [n for n in range(len(counts)) if counts[n] > 0]
+        self.groups = [torch.nonzero(lengths == n).flatten() for n in self.lengths]
+        self.weights = torch.tensor([float(len(g)) for g in self.groups])
+        self.mean_length = float(lengths.float().mean())
+        self.size = len(mask)
+
+    def __call__(self) -> tuple[torch.Tensor, int | None, float]:
+        """Indices of one batch, the slots to keep (None: all of them) and the batch's loss weight."""
+        if not self.groups:
+            return torch.randint(self.size, (self.batch_size,), generator=self.gen), None, 1.0
+        g = int(torch.multinomial(self.weights, 1, generator=self.gen))
+        group, n = self.groups[g], self.lengths[g]
+        return group[torch.randint(len(group), (self.batch_size,), generator=self.gen)], n, n / self.mean_length
 
 
 def save_weights(model: RelationDenoiser, path: Path, info: dict) -> None:
@@ -145,19 +179,23 @@ def train_relation(
     if len(data.poses) == 0:
         raise ValueError(f"no training examples for {relation}")
     positives = len(data.poses)
-    if cfg.robust_margin > 0:
-        data = robust_split(relation, data, cfg.robust_margin, cfg.seed)
+    margin = 0.0
+    if cfg.robust_margins:
+        data, margin = robust_split(relation, data, tuple(cfg.robust_margins), cfg.seed)
     shift = relation not in GEOMETRIC_RELATIONS or GEOMETRIC_RELATIONS[relation].kind != "table"
 
     torch.manual_seed(cfg.seed)
     model = RelationDenoiser(spec).to(cfg.device)
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    # The fused update is one kernel for all parameters: an MLP step takes 28 % less time than with the
+    # default per-parameter loop.
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=steps, pct_start=max(0.05, 2.0 / steps))
     gen = torch.Generator().manual_seed(cfg.seed)
     step = 0
     running = None  # smoothed loss
     recipe = {"batch_size": cfg.batch_size, "lr": cfg.lr, "low_noise_fraction": cfg.low_noise_fraction,
-              "low_noise": "log-uniform", "robust_margin": cfg.robust_margin, "robust_min_share": ROBUST_MIN_SHARE,
+              "low_noise": "log-uniform", "batches": "by-length", "adamw": "fused",
+              "robust_margins": list(cfg.robust_margins), "robust_min_share": ROBUST_MIN_SHARE,
               "seed": cfg.seed}  # a checkpoint resumes only a run of the same recipe
     ckpt = work_dir / f"{relation}.ckpt"
     log_path = work_dir / f"{relation}.loss.csv"
@@ -172,6 +210,7 @@ def train_relation(
             running = state.get("loss")
     ab = alpha_bar().to(cfg.device)
     tensors = [x.to(cfg.device) for x in (data.poses, data.sizes, data.tiers, data.mask)]
+    batches = BatchSampler(data.mask, cfg.batch_size, spec.backbone == "transformer", gen)
     start = time.perf_counter()
     log = log_path.open("a", newline="")
     writer = csv.writer(log)
@@ -183,8 +222,8 @@ def train_relation(
     model.train()
     try:
         while step < steps:
-            idx = torch.randint(len(tensors[0]), (cfg.batch_size,), generator=gen)
-            x0, sizes, tiers, mask = (x[idx.to(cfg.device)] for x in tensors)
+            idx, slots, weight = batches()
+            x0, sizes, tiers, mask = (x[idx.to(cfg.device), :slots] for x in tensors)
             if shift:
                 offset = (torch.rand((cfg.batch_size, 1, 3), generator=gen) * 2 - 1) * (SHIFT_M / SCALE)
                 offset[..., 2] = 0
@@ -199,13 +238,14 @@ def train_relation(
             xt = a.sqrt() * x0 + (1 - a).sqrt() * noise
             pred = model(xt, sizes, tiers, mask, t)
             loss = ((pred - noise) ** 2 * mask[..., None]).sum() / (mask.sum() * 3)
+            running = loss.item() if running is None else 0.98 * running + 0.02 * loss.item()
+            loss = loss * weight
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
             opt.step()
             sched.step()
             step += 1
-            running = loss.item() if running is None else 0.98 * running + 0.02 * loss.item()
             if step % 50 == 0:
                 writer.writerow([step, f"{running:.5f}"])
                 bar.update(50)
@@ -220,7 +260,8 @@ def train_relation(
     finally:
         bar.close()
         log.close()
-    info = {"steps": steps, **recipe, "positives": positives, "train_examples": len(data.poses), "final_loss": running,
+    info = {"steps": steps, **recipe, "positives": positives, "robust_margin": margin,
+            "train_examples": len(data.poses), "final_loss": running,
             "seconds_this_run": round(time.perf_counter() - start, 1)}
     save_weights(model, weights_dir / f"{relation}.pt", info)
     return {"relation": relation, **info}
