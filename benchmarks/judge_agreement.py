@@ -1,6 +1,6 @@
 """Agreement of the two stability judges (LP vs Drake simulation) on random block structures.
 
-    python benchmarks/judge_agreement.py --n 500 --seed 0 --workers 2
+    python benchmarks/judge_agreement.py --n 500 --seed 0 --workers 2 [--verdicts out/verdicts.jsonl]
     python benchmarks/judge_agreement.py --knife-edge     # the measurement behind lp.py's knife-edge model
 
 Structures come from ``random_structure(rng)`` (walls and rows of bridges of 2-30 blocks, towers of 2-12
@@ -12,6 +12,7 @@ can replace ``random_structure``: any function ``rng -> (family, Structure)`` wo
 from __future__ import annotations
 
 import argparse
+import json
 import multiprocessing
 import time
 from collections import Counter
@@ -296,20 +297,43 @@ def lp_timings(seed: int, sizes: tuple[int, ...] = (5, 10, 30, 100), count: int 
     return "\n".join(lines)
 
 
-def run_agreement(n: int, seed: int, workers: int, source: Source = random_structure, dump: str | None = None) -> None:
-    tasks = [(seed, i, source) for i in range(n)]
-    with multiprocessing.Pool(workers) as pool:
-        results = list(tqdm(pool.imap_unordered(judge, tasks), total=n, desc="structures"))
+def run_agreement(n: int, seed: int, workers: int, source: Source = random_structure, dump: str | None = None,
+                  verdicts: str | None = None) -> None:
+    """The agreement table and timings; ``verdicts``: also append each structure with both judges' falling
+    blocks to this JSON-lines file as it is judged (a cache for trying fast-judge rules without rerunning
+    the simulations); structures of this seed already in the file are read back, not judged again."""
+    results = []
+    if verdicts and Path(verdicts).exists():
+        for line in Path(verdicts).read_text().splitlines():
+            v = json.loads(line)
+            if v["seed"] == seed and v["index"] < n:
+                results.append(Verdicts(v["index"], v["family"], Structure.from_dict(v["structure"]),
+                                        frozenset(v["lp_falling"]), frozenset(v["sim_falling"]), float("nan")))
+    done = {r.index for r in results}
+    tasks = [(seed, i, source) for i in range(n) if i not in done]
+    out = open(verdicts, "a") if verdicts else None
+    try:
+        with multiprocessing.Pool(workers) as pool:
+            for r in tqdm(pool.imap_unordered(judge, tasks), total=n, initial=len(done), desc="structures"):
+                results.append(r)
+                if out:
+                    out.write(json.dumps({"seed": seed, "index": r.index, "family": r.family,
+                                          "lp_falling": sorted(r.lp_falling), "sim_falling": sorted(r.sim_falling),
+                                          "structure": r.structure.to_dict()}) + "\n")
+                    out.flush()
+    finally:
+        if out:
+            out.close()
     results.sort(key=lambda r: r.index)
     sizes = [len(r.structure) for r in results]
     print(f"{n} structures (seed {seed}), {sum(sizes)} blocks, {min(sizes)}-{max(sizes)} per structure")
     print(Counter(r.family for r in results))
     print(agreement_table(results))
-    cpu = np.array([r.sim_cpu for r in results])
-    print(
-        f"sim CPU: {cpu.sum() / sum(sizes):.3f} s per block (total {cpu.sum():.0f} s; worst structure "
-        f"{max(c / s for c, s in zip(cpu, sizes)):.2f} s per block)"
-    )
+    judged = [(r.sim_cpu, len(r.structure)) for r in results if np.isfinite(r.sim_cpu)]
+    if judged:
+        cpu, blocks = np.array(judged).T
+        print(f"sim CPU (the {len(judged)} structures simulated in this run): {cpu.sum() / blocks.sum():.3f} s per "
+              f"block (total {cpu.sum():.0f} s; worst structure {(cpu / blocks).max():.2f} s per block)")
     print(lp_timings(seed))
     for r in results:
         if r.lp_falling != r.sim_falling:
@@ -327,12 +351,13 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2, help="processes judging in parallel")
     parser.add_argument("--dump", help="write the structures the judges disagree on to this folder")
+    parser.add_argument("--verdicts", help="append every structure and both judges' verdicts to this JSON-lines file")
     parser.add_argument("--knife-edge", action="store_true", help="measure the knife edge of both judges")
     args = parser.parse_args()
     if args.knife_edge:
         run_knife_edge(args.workers)
     else:
-        run_agreement(args.n, args.seed, args.workers, dump=args.dump)
+        run_agreement(args.n, args.seed, args.workers, dump=args.dump, verdicts=args.verdicts)
 
 
 if __name__ == "__main__":
