@@ -5,8 +5,8 @@
 
 Structures come from ``random_structure(rng)`` (walls and rows of bridges of 2-30 blocks, towers of 2-12
 and cantilevers of 3-8, from the default library); about half are perturbations of LP-stable ones
-(horizontal shifts of 2 mm to 2 cm), so that many sit near a knife edge. A later generator built from the paper's stability patterns
-can replace ``random_structure``: any function ``rng -> (family, Structure)`` works.
+(horizontal shifts of 2 mm to 2 cm), so that many sit near a knife edge. A later generator built from the
+paper's stability patterns can replace ``random_structure``: any function ``rng -> (family, Structure)`` works.
 """
 
 from __future__ import annotations
@@ -226,7 +226,8 @@ def run_knife_edge(workers: int) -> None:
         f"LP - sim: mean {err.mean():+.2f} mm, RMS {np.sqrt((err**2).mean()):.2f} mm, max |.| {abs(err).max():.2f} mm"
     )
     print(
-        f"one constant margin ({sim.mean():.2f} mm): RMS {sim.std():.2f} mm, max |.| {abs(sim - sim.mean()).max():.2f} mm"
+        f"one constant margin ({sim.mean():.2f} mm): RMS {sim.std():.2f} mm, "
+        f"max |.| {abs(sim - sim.mean()).max():.2f} mm"
     )
     # Refit: the margin is linear in the P-delta term, which is the LP margin less its base.
     term = (lp - KNIFE_EDGE_BASE * 1000) / KNIFE_EDGE_PDELTA
