@@ -10,7 +10,7 @@ import torch
 from stackitup_drake.diffusion.margin import robust, satisfied
 from stackitup_drake.diffusion.nets import SCALE, denormalise_poses
 from stackitup_drake.diffusion.sampler import sample_single
-from stackitup_drake.diffusion.train import split_dataset
+from stackitup_drake.diffusion.train import TrainConfig, split_dataset
 from stackitup_drake.synth.datasets import RelationDataset
 
 
@@ -21,8 +21,12 @@ class HeldOutResult:
     satisfied_on_robust: float  # the satisfied share over those examples alone (nan if none)
 
 
+# Knife edge: a held-out example that fails even the smallest margin the training filter tries.
+KNIFE_EDGE_MARGIN = min(TrainConfig().robust_margins)
+
+
 def held_out_satisfaction(model, dataset: RelationDataset, n: int = 500, seed: int = 0, levels: int = 100,
-                          margin: float = 0.25) -> HeldOutResult:
+                          margin: float = KNIFE_EDGE_MARGIN) -> HeldOutResult:
     """Raw samples (for held-out geometries) checked by the model's relation classifier. Also split by
     whether the held-out example itself keeps its relation under nudges of ``margin`` (the training
     filter, :func:`margin.robust`): an example that holds only on a classifier's knife edge is a geometry

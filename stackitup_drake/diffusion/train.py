@@ -127,8 +127,7 @@ class BatchSampler:
     def __init__(self, mask: torch.Tensor, batch_size: int, by_length: bool, gen: torch.Generator):
         self.batch_size, self.gen = batch_size, gen
         lengths = mask.sum(dim=1)
-        counts = torch.bincount(lengths) if by_length else torch.zeros(0, dtype=torch.long)
-        self.lengths = [n for n in range(len(counts)) if counts[n] > 0]
+        self.lengths = torch.unique(lengths).tolist() if by_length else []
         self.groups = [torch.nonzero(lengths == n).flatten() for n in self.lengths]
         self.weights = torch.tensor([float(len(g)) for g in self.groups])
         self.mean_length = float(lengths.float().mean())
@@ -238,7 +237,8 @@ def train_relation(
             xt = a.sqrt() * x0 + (1 - a).sqrt() * noise
             pred = model(xt, sizes, tiers, mask, t)
             loss = ((pred - noise) ** 2 * mask[..., None]).sum() / (mask.sum() * 3)
-            running = loss.item() if running is None else 0.98 * running + 0.02 * loss.item()
+            value = loss.item()  # the log shows the unweighted loss
+            running = value if running is None else 0.98 * running + 0.02 * value
             loss = loss * weight
             opt.zero_grad(set_to_none=True)
             loss.backward()
