@@ -175,7 +175,7 @@ def test_stacked_composite_estimate_equals_one_model_call_per_instance(tmp_path)
 
 
 def test_training_keeps_only_positives_with_a_margin_from_the_classifiers_boundaries():
-    from stackitup_drake.diffusion.margin import robust, satisfied
+    from stackitup_drake.relations.margin import robust, satisfied
 
     # A 3 cm cube on a 3 cm cube: the cantilever needs an overhang beyond EPS_REL x 3 cm = 4.5 mm and the top's
     # centre over the base (under 15 mm). 4.6 mm is a positive on the boundary; 9 mm is in the middle of the band.
@@ -217,7 +217,7 @@ def test_training_keeps_only_positives_with_a_margin_from_the_classifiers_bounda
 def test_vectorised_satisfaction_of_fixed_arity_relations_matches_the_classifiers():
     """satisfied() checks pair and table relations in one vectorised call; it must give what each example's
     classifier gives, on boxes that satisfy and violate each relation."""
-    from stackitup_drake.diffusion.margin import satisfied
+    from stackitup_drake.relations.margin import satisfied
     from stackitup_drake.relations import relation_holds
 
     rng = np.random.default_rng(0)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stackitup_drake.diffusion.margin import robust
+from stackitup_drake.relations.margin import robust
 from stackitup_drake.diffusion.nets import (
     SCALE,
     ModelSpec,

@@ -5,9 +5,13 @@ tiers sampled together); then, repeatedly, a pattern is placed on the current to
 become the pattern's bases and only its tops are sampled) or on one block of it. Towers stand side by
 side and one behind another, and two towers of equal height may be joined by a bridge or an arc.
 
-Every candidate tier is accepted only when the pattern's own classifier h_R says it is an instance, no
-block interpenetrates another, and it lies inside the workspace; every emitted structure is decomposed
-into two-tier units that all match a pattern, and is judged stable by the static-equilibrium LP.
+Every candidate tier is accepted only when the pattern's own classifier h_R says it is an instance with a
+margin (it still is when every block is nudged by a quarter of the classifiers' tolerance, see
+relations/margin.py; a floor likewise keeps its row and grid relations), no block interpenetrates another,
+and it lies inside the workspace; every emitted structure is decomposed into two-tier units that all match
+a pattern, and is judged stable by the static-equilibrium LP. The margin keeps knife-edge instances out of
+the relations' training sets: a 4 cm column centred on three 3 cm cubes in a row overlaps the outer two by
+5 mm where the pyramid's classifier asks for 4.5, a geometry no model can be expected to hit.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ from typing import Callable
 import numpy as np
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.relations.geometric import GEOMETRIC_RELATIONS, group_holds
+from stackitup_drake.relations.margin import robust
 from stackitup_drake.relations.patterns import STABILITY_PATTERNS, pattern_holds, support_units
 from stackitup_drake.relations.tolerances import EPS_REL
 
@@ -27,6 +33,8 @@ WORKSPACE_LO = np.array([-0.3, -0.2, 0.0])
 WORKSPACE_HI = np.array([0.3, 0.2, 0.5])
 _TOUCH = 1e-9  # overlaps below this count as touching, not interpenetrating
 _SAFE = 0.006  # keep COMs and support edges this far inside (beyond the LP's 2.5 mm knife edge)
+ROBUST_MARGIN = 0.25  # a new tier must keep its relations under nudges of this fraction of EPS_REL
+_GROUP_RELATIONS = [n for n, r in GEOMETRIC_RELATIONS.items() if r.kind == "group"]
 
 
 @dataclass
@@ -75,6 +83,7 @@ class StructureGenerator:
         self.names = library.names
         self.sizes = {n: np.array(library[n].size) for n in self.names}
         self.pattern_weights = {n: 1.0 for n in STABILITY_PATTERNS} | (self.cfg.pattern_weights or {})
+        self._top_kinds_cache: dict[tuple, list[str]] = {}
 
     # --- public -----------------------------------------------------------------------------------
 
@@ -150,6 +159,22 @@ class StructureGenerator:
             return None
         depth = rng.choice(classes)
         same_depth = [t for t in self.names if depth_of[t] == depth]
+        for _ in range(self.cfg.tries_per_tier):
+            row = self._floor_row(rng, n, axis, mixed, same_depth)
+            if self._groups_robust(row):
+                break
+        else:
+            return None
+        for _ in range(self.cfg.tries_per_tier):
+            placed = _moved(row, self._ground_offset(rng, boxes, row))
+            if self._free(boxes, placed):
+                first = len(boxes)
+                boxes += placed
+                return list(range(first, len(boxes)))
+        return None
+
+    def _floor_row(self, rng, n: int, axis: int, mixed: bool, same_depth: list[str]) -> list[_Box]:
+        """A floor's row at the origin: ``n`` blocks of ``same_depth`` types along ``axis``."""
         if mixed:
             kinds = [str(k) for k in rng.choice(same_depth, n)]
             if rng.random() < 0.5:  # long pieces between short ones: still a near-cover with gaps
@@ -168,14 +193,7 @@ class StructureGenerator:
         room = 0.8 * (WORKSPACE_HI[axis] - WORKSPACE_LO[axis])
         while len(kinds) > 2 and sum(self.sizes[k][axis] for k in kinds) + sum(gaps) > room:
             kinds, gaps = kinds[:-1], gaps[:-1]  # keep the row inside the build site
-        row = self._row(kinds, axis, gaps, np.zeros(2), 0.0, flush_front=True)
-        for _ in range(self.cfg.tries_per_tier):
-            placed = _moved(row, self._ground_offset(rng, boxes, row))
-            if self._free(boxes, placed):
-                first = len(boxes)
-                boxes += placed
-                return list(range(first, len(boxes)))
-        return None
+        return self._row(kinds, axis, gaps, np.zeros(2), 0.0, flush_front=True)
 
     def _ground_offset(self, rng, boxes: list[_Box], bases: list[_Box]) -> np.ndarray:
         """Where a new tower goes: the table centre, next to a block already on the table (touching,
@@ -252,6 +270,13 @@ class StructureGenerator:
         if n == 1:
             return [_box(self.lib, str(rng.choice(self.names)), centre, z0)]
         axis = X if rng.random() < 0.75 else Y
+        if p.contact == "any" and n in (3, 4) and rng.random() < 0.35:  # pyramids: a 2 x 2 block, or an L
+            kind = str(rng.choice(self.names))
+            step = self.sizes[kind][:2]
+            cells = [np.array([i, j]) for i in (0, 1) for j in (0, 1)]
+            if n == 3:
+                cells.pop(int(rng.integers(4)))
+            return [_box(self.lib, kind, np.asarray(centre) + (c - 0.5) * step, z0) for c in cells]
         if p.contact == "any":  # pyramids: a touching row, one type (a regular grid) or mixed types
             first = str(rng.choice(self.names))
             same_depth = [t for t in self.names if self.sizes[t][1 - axis] == self.sizes[first][1 - axis]]
@@ -312,7 +337,9 @@ class StructureGenerator:
                 continue
             lo, hi = _arrays(bases + tops)
             nb = len(bases)
-            if pattern_holds(name, lo, hi, list(range(nb)), list(range(nb, nb + len(tops)))):
+            if pattern_holds(name, lo, hi, list(range(nb)), list(range(nb, nb + len(tops)))) and self._pattern_robust(
+                name, lo, hi, nb
+            ):
                 return tops
         return None
 
@@ -361,6 +388,12 @@ class StructureGenerator:
 
     def _top_kinds(self, name: str, n_top: int, span: np.ndarray) -> list[str]:
         """Types that can be this pattern's top over a base tier spanning ``span`` (x, y)."""
+        key = (name, n_top, round(float(span[0]), 9), round(float(span[1]), 9))
+        if key not in self._top_kinds_cache:  # asked again on every try of a tier
+            self._top_kinds_cache[key] = self._fitting_top_kinds(name, n_top, span)
+        return self._top_kinds_cache[key]
+
+    def _fitting_top_kinds(self, name: str, n_top: int, span: np.ndarray) -> list[str]:
         contact = STABILITY_PATTERNS[name].contact
         fits = []
         for t in self.names:
@@ -388,6 +421,25 @@ class StructureGenerator:
         for k in range(len(new)):  # a new block overlaps itself
             clash[k, len(existing) + k] = False
         return not clash.any()
+
+    @staticmethod
+    def _pattern_robust(name: str, lo: np.ndarray, hi: np.ndarray, n_base: int) -> bool:
+        """Bases then tops (lo, hi) still form pattern ``name`` under nudges of ROBUST_MARGIN."""
+        tiers = np.array([[1] * n_base + [2] * (len(lo) - n_base)])
+        sizes, centres = (hi - lo)[None], ((lo + hi) / 2)[None]
+        return bool(robust(name, sizes, centres, np.ones_like(tiers, bool), tiers, ROBUST_MARGIN)[0])
+
+    @staticmethod
+    def _groups_robust(row: list[_Box]) -> bool:
+        """Every row and grid relation that holds for ``row`` still holds under nudges of ROBUST_MARGIN."""
+        lo, hi = _arrays(row)
+        sizes, centres = (hi - lo)[None], ((lo + hi) / 2)[None]
+        mask, tiers = np.ones((1, len(row)), bool), np.zeros((1, len(row)), np.int8)
+        return all(
+            robust(name, sizes, centres, mask, tiers, ROBUST_MARGIN)[0]
+            for name in _GROUP_RELATIONS
+            if group_holds(name, lo, hi)
+        )
 
     def _supported_safely(self, bases: list[_Box], tops: list[_Box]) -> bool:
         """Every top's centre of mass lies over its bases' hull by the safety margin (not on a knife edge)."""

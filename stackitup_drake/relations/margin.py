@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from stackitup_drake.relations import GEOMETRIC_RELATIONS, STABILITY_PATTERNS, pattern_holds, relation_holds
-from stackitup_drake.relations.geometric import pair_holds, table_holds
+from stackitup_drake.relations.geometric import GEOMETRIC_RELATIONS, pair_holds, relation_holds, table_holds
+from stackitup_drake.relations.patterns import STABILITY_PATTERNS, pattern_holds
 from stackitup_drake.relations.tolerances import EPS_REL
 
 
