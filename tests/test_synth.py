@@ -99,3 +99,41 @@ def test_build_datasets_on_a_local_ray_instance(tmp_path):
         assert r.counts == local.counts
     finally:
         ray.shutdown()
+
+
+def test_generator_accepts_pattern_tiers_only_with_a_margin():
+    """A 4 cm column centred on three 3 cm cubes in a row is a pyramid by its classifier, but only on its knife
+    edge (it overlaps the outer cubes by 5 mm, the classifier asks for 4.5): the generator must not build it."""
+    from stackitup_drake.relations import pattern_holds
+    from stackitup_drake.synth.generator import _arrays, _box
+
+    types = {"cube_s": {"size": [0.03, 0.03, 0.03], "color": "#e6194b", "mass": 0.03},
+             "tall": {"size": [0.04, 0.04, 0.15], "color": "#3cb44b", "mass": 0.17}}
+    lib = BlockLibrary.from_dict({"name": "knife-edge", "units": "m", "types": types})
+    gen = StructureGenerator(lib)
+    name = "n-base-single-overhead-pyramid"
+    bases = gen._row(["cube_s"] * 3, 0, [0.0, 0.0], np.zeros(2), 0.0, flush_front=True)
+    lo, hi = _arrays(bases + [_box(lib, "tall", (0.0, 0.0), 0.03)])
+    assert pattern_holds(name, lo, hi, [0, 1, 2], [3])
+    assert not gen._pattern_robust(name, lo, hi, 3)
+    assert all(gen._sample_tops(np.random.default_rng(s), name, bases, bases) is None for s in range(5))
+
+    # An 8 cm brick across all three holds with a margin (it overlaps the outer cubes by 2.5 cm).
+    types["brick"] = {"size": [0.08, 0.03, 0.02], "color": "#911eb4", "mass": 0.04}
+    wide = StructureGenerator(BlockLibrary.from_dict({"name": "with-brick", "units": "m", "types": types}))
+    tops = wide._sample_tops(np.random.default_rng(0), name, bases, bases)
+    assert tops is not None and tops[0].type == "brick"
+
+
+def test_generator_builds_pyramids_on_square_and_l_shaped_bases():
+    config = GeneratorConfig(pattern_weights={"n-base-single-overhead-pyramid": 50})
+    gen = StructureGenerator(BlockLibrary.default(), config)
+    shapes = set()
+    for seed in range(20):
+        lo, hi = gen.generate(seed).lo_hi()
+        for unit in support_units(lo, hi):
+            if "n-base-single-overhead-pyramid" in unit.patterns:
+                centres = (lo[unit.base] + hi[unit.base])[:, :2] / 2
+                columns = [len(np.unique(np.round(centres[:, a], 6))) for a in (0, 1)]
+                shapes.add("row" if min(columns) == 1 else "2d")
+    assert shapes == {"row", "2d"}
