@@ -89,14 +89,15 @@ def timing(args, library, models) -> None:
           "Langevin steps, refinement and judging included)")
     for n in (5, 10, 20, 40):
         gen = StructureGenerator(library, GeneratorConfig(min_blocks=n, max_blocks=n))
-        times, sizes = [], []
-        for k in range(args.timing_graphs):
+        times, sizes, error = [], [], None
+        for k in range(4 * args.timing_graphs):  # some seeds give no structure of n blocks: try more
+            if len(times) == args.timing_graphs:
+                break
             try:
                 structure = gen.generate(SEED_BASE + 7_000_000 + 1000 * n + k, n_blocks=n)
             except RuntimeError as exc:  # the workspace holds about 30-40 generator blocks at most
-                if not times:
-                    print(f"  {n:3d} blocks: no structure ({exc})")
-                break
+                error = exc
+                continue
             graph = graph_from_structure(structure)
             start = time.perf_counter()
             ground_graph(graph, library, models, candidates=args.candidates, seed=k, levels=args.levels,
@@ -104,8 +105,10 @@ def timing(args, library, models) -> None:
             times.append(time.perf_counter() - start)
             sizes.append(len(structure))
         if not times:
+            print(f"  {n:3d} blocks: no structure ({error})")
             continue
-        print(f"  {n:3d} blocks (got {np.mean(sizes):.1f}): median {np.median(times):.2f} s, max {max(times):.2f} s")
+        print(f"  {n:3d} blocks ({len(times)} graphs, got {np.mean(sizes):.1f}): median {np.median(times):.2f} s, "
+              f"max {max(times):.2f} s")
 
 
 def main() -> None:
