@@ -105,7 +105,7 @@ def test_generator_accepts_pattern_tiers_only_with_a_margin():
     """A 4 cm column centred on three 3 cm cubes in a row is a pyramid by its classifier, but only on its knife
     edge (it overlaps the outer cubes by 5 mm, the classifier asks for 4.5): the generator must not build it."""
     from stackitup_drake.relations import pattern_holds
-    from stackitup_drake.synth.generator import _arrays, _box
+    from stackitup_drake.synth.generator import _arrays, _box, _holds_with_margin
 
     types = {"cube_s": {"size": [0.03, 0.03, 0.03], "color": "#e6194b", "mass": 0.03},
              "tall": {"size": [0.04, 0.04, 0.15], "color": "#3cb44b", "mass": 0.17}}
@@ -115,7 +115,7 @@ def test_generator_accepts_pattern_tiers_only_with_a_margin():
     bases = gen._row(["cube_s"] * 3, 0, [0.0, 0.0], np.zeros(2), 0.0, flush_front=True)
     lo, hi = _arrays(bases + [_box(lib, "tall", (0.0, 0.0), 0.03)])
     assert pattern_holds(name, lo, hi, [0, 1, 2], [3])
-    assert not gen._pattern_robust(name, lo, hi, 3)
+    assert not _holds_with_margin(name, lo, hi, np.array([1, 1, 1, 2]))
     assert all(gen._sample_tops(np.random.default_rng(s), name, bases, bases) is None for s in range(5))
 
     # An 8 cm brick across all three holds with a margin (it overlaps the outer cubes by 2.5 cm).

@@ -7,10 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from stackitup_drake.relations.margin import robust, satisfied
 from stackitup_drake.diffusion.nets import SCALE, denormalise_poses
 from stackitup_drake.diffusion.sampler import sample_single
 from stackitup_drake.diffusion.train import TrainConfig, split_dataset
+from stackitup_drake.relations.margin import robust, satisfied
 from stackitup_drake.synth.datasets import RelationDataset
 
 

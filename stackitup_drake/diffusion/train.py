@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stackitup_drake.relations.margin import robust
 from stackitup_drake.diffusion.nets import (
     SCALE,
     ModelSpec,
@@ -32,6 +31,7 @@ from stackitup_drake.diffusion.nets import (
 )
 from stackitup_drake.diffusion.schedule import T, alpha_bar
 from stackitup_drake.relations import GEOMETRIC_RELATIONS
+from stackitup_drake.relations.margin import robust
 from stackitup_drake.synth.datasets import RelationDataset
 
 HELD_OUT_EVERY = 10  # structures with index % 10 == 0 are held out

@@ -24,7 +24,7 @@ import numpy as np
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.relations.geometric import GEOMETRIC_RELATIONS, group_holds
 from stackitup_drake.relations.margin import robust
-from stackitup_drake.relations.patterns import STABILITY_PATTERNS, pattern_holds, support_units
+from stackitup_drake.relations.patterns import STABILITY_PATTERNS, support_units
 from stackitup_drake.relations.tolerances import EPS_REL
 
 X, Y, Z = 0, 1, 2
@@ -337,9 +337,7 @@ class StructureGenerator:
                 continue
             lo, hi = _arrays(bases + tops)
             nb = len(bases)
-            if pattern_holds(name, lo, hi, list(range(nb)), list(range(nb, nb + len(tops)))) and self._pattern_robust(
-                name, lo, hi, nb
-            ):
+            if _holds_with_margin(name, lo, hi, np.array([1] * nb + [2] * len(tops))):  # an instance, robustly
                 return tops
         return None
 
@@ -423,23 +421,11 @@ class StructureGenerator:
         return not clash.any()
 
     @staticmethod
-    def _pattern_robust(name: str, lo: np.ndarray, hi: np.ndarray, n_base: int) -> bool:
-        """Bases then tops (lo, hi) still form pattern ``name`` under nudges of ROBUST_MARGIN."""
-        tiers = np.array([[1] * n_base + [2] * (len(lo) - n_base)])
-        sizes, centres = (hi - lo)[None], ((lo + hi) / 2)[None]
-        return bool(robust(name, sizes, centres, np.ones_like(tiers, bool), tiers, ROBUST_MARGIN)[0])
-
-    @staticmethod
     def _groups_robust(row: list[_Box]) -> bool:
         """Every row and grid relation that holds for ``row`` still holds under nudges of ROBUST_MARGIN."""
         lo, hi = _arrays(row)
-        sizes, centres = (hi - lo)[None], ((lo + hi) / 2)[None]
-        mask, tiers = np.ones((1, len(row)), bool), np.zeros((1, len(row)), np.int8)
-        return all(
-            robust(name, sizes, centres, mask, tiers, ROBUST_MARGIN)[0]
-            for name in _GROUP_RELATIONS
-            if group_holds(name, lo, hi)
-        )
+        tiers = np.zeros(len(row), np.int8)
+        return all(_holds_with_margin(name, lo, hi, tiers) for name in _GROUP_RELATIONS if group_holds(name, lo, hi))
 
     def _supported_safely(self, bases: list[_Box], tops: list[_Box]) -> bool:
         """Every top's centre of mass lies over its bases' hull by the safety margin (not on a knife edge)."""
@@ -454,6 +440,12 @@ class StructureGenerator:
             if np.any(c < lo) or np.any(c > hi):
                 return False
         return True
+
+
+def _holds_with_margin(relation: str, lo: np.ndarray, hi: np.ndarray, tiers: np.ndarray) -> bool:
+    """Boxes lo..hi (tiers: 1 base, 2 top, 0 none) satisfy ``relation`` under nudges of ROBUST_MARGIN too."""
+    sizes, centres = (hi - lo)[None], ((lo + hi) / 2)[None]
+    return bool(robust(relation, sizes, centres, np.ones((1, len(lo)), bool), tiers[None], ROBUST_MARGIN)[0])
 
 
 def _xy_overlap(a_lo, a_hi, b_lo, b_hi) -> float:
