@@ -1,12 +1,16 @@
 """Agreement of the two stability judges (LP vs Drake simulation) on random block structures.
 
-    python benchmarks/judge_agreement.py --n 500 --seed 0 --workers 2 [--verdicts out/verdicts.jsonl]
+    python benchmarks/judge_agreement.py --n 500 --seed 0 --workers 2 [--source patterns] [--verdicts FILE]
     python benchmarks/judge_agreement.py --knife-edge     # the measurement behind lp.py's knife-edge model
 
-Structures come from ``random_structure(rng)`` (walls and rows of bridges of 2-30 blocks, towers of 2-12
-and cantilevers of 3-8, from the default library); about half are perturbations of LP-stable ones
-(horizontal shifts of 2 mm to 2 cm), so that many sit near a knife edge. A later generator built from the
-paper's stability patterns can replace ``random_structure``: any function ``rng -> (family, Structure)`` works.
+Two sources of structures, from the default library, about half of each perturbed (1-3 blocks shifted
+horizontally by 2 mm to 2 cm) so that many sit near a knife edge:
+
+- ``mixed`` (default): walls and rows of bridges of 2-30 blocks, towers of 2-12 random blocks (a third
+  with one block placed anywhere up to past its support's edge) and cantilevers of 3-8; the unperturbed
+  ones are as built, stable or not, and only LP-stable ones are perturbed.
+- ``patterns``: the stability-pattern generator's structures of 2-30 blocks (synth/generator.py), the
+  kind the grounding search judges; the unperturbed ones are LP-stable by construction.
 """
 
 from __future__ import annotations
@@ -156,6 +160,28 @@ def random_structure(rng: np.random.Generator, min_blocks: int = 2, max_blocks: 
                 return f"{family}+shift", shaken
 
 
+_PATTERN_GENERATOR = None
+
+
+def pattern_structure(rng: np.random.Generator) -> tuple[str, Structure]:
+    """One stability-pattern structure (the generator's), perturbed half of the time."""
+    global _PATTERN_GENERATOR
+    if _PATTERN_GENERATOR is None:  # one per worker process
+        from stackitup_drake.synth.generator import StructureGenerator
+
+        _PATTERN_GENERATOR = StructureGenerator(LIBRARY)
+    while True:
+        structure = _PATTERN_GENERATOR.generate(rng)
+        if rng.random() < 0.5:
+            return "patterns", structure
+        shaken = perturb(rng, structure)
+        if shaken is not None:
+            return "patterns+shift", shaken
+
+
+SOURCES: dict[str, Source] = {"mixed": random_structure, "patterns": pattern_structure}
+
+
 # ---------------------------------------------------------------- knife edge (tunes lp.py's margin model)
 
 KNIFE_CASES = [  # (base type, top type, blocks stacked on top, axis of the offset)
@@ -302,14 +328,17 @@ def run_agreement(n: int, seed: int, workers: int, source: Source = random_struc
                   verdicts: str | None = None) -> None:
     """The agreement table and timings; ``verdicts``: also append each structure with both judges' falling
     blocks to this JSON-lines file as it is judged (a cache for trying fast-judge rules without rerunning
-    the simulations); structures of this seed already in the file are read back, not judged again."""
+    the simulations); structures of this seed already in the file are not simulated again, only judged
+    again by the LP (milliseconds), so the table is always that of the current LP."""
     results = []
     if verdicts and Path(verdicts).exists():
         for line in Path(verdicts).read_text().splitlines():
             v = json.loads(line)
             if v["seed"] == seed and v["index"] < n:
-                results.append(Verdicts(v["index"], v["family"], Structure.from_dict(v["structure"]),
-                                        frozenset(v["lp_falling"]), frozenset(v["sim_falling"]), float("nan")))
+                structure = Structure.from_dict(v["structure"])
+                lp_falling = frozenset(lp_stability(structure, LIBRARY).falling)
+                results.append(Verdicts(v["index"], v["family"], structure, lp_falling, frozenset(v["sim_falling"]),
+                                        float("nan")))
     done = {r.index for r in results}
     tasks = [(seed, i, source) for i in range(n) if i not in done]
     out = open(verdicts, "a") if verdicts else None
@@ -353,12 +382,13 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2, help="processes judging in parallel")
     parser.add_argument("--dump", help="write the structures the judges disagree on to this folder")
     parser.add_argument("--verdicts", help="append every structure and both judges' verdicts to this JSON-lines file")
+    parser.add_argument("--source", choices=sorted(SOURCES), default="mixed", help="where structures come from")
     parser.add_argument("--knife-edge", action="store_true", help="measure the knife edge of both judges")
     args = parser.parse_args()
     if args.knife_edge:
         run_knife_edge(args.workers)
     else:
-        run_agreement(args.n, args.seed, args.workers, dump=args.dump, verdicts=args.verdicts)
+        run_agreement(args.n, args.seed, args.workers, SOURCES[args.source], dump=args.dump, verdicts=args.verdicts)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ from stackitup_drake.errors import StackitupError
 
 EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130
+CALIBRATION_EXAMPLES = 500  # validation examples per relation for the sampling temperature
 
 
 def _cmd_parse(args: argparse.Namespace) -> int:
@@ -68,16 +69,11 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return EXIT_INTERRUPTED if report.interrupted else 0
 
 
-def _cmd_train(args: argparse.Namespace) -> int:
-    import time
-
-    from stackitup_drake.diffusion.sampler import default_weights_dir
-    from stackitup_drake.diffusion.train import TrainConfig, train_relations
-    from stackitup_drake.errors import StackitupError
+def _dataset_relations(datasets: Path, relations: list[str] | None) -> list[str]:
+    """The relations asked for (default: every one with a dataset), each checked to have a dataset."""
     from stackitup_drake.relations import ALL_RELATIONS
 
-    datasets = args.datasets
-    relations = args.relations or [r for r in ALL_RELATIONS if (datasets / f"{r}.npz").exists()]
+    relations = relations or [r for r in ALL_RELATIONS if (datasets / f"{r}.npz").exists()]
     unknown = sorted(set(relations) - set(ALL_RELATIONS))
     if unknown:
         raise StackitupError(f"unknown relations: {', '.join(unknown)}")
@@ -85,6 +81,49 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if not relations or missing:
         raise StackitupError(f"{datasets}: no dataset for {', '.join(missing) or 'any relation'}; "
                              f"run `stackitup generate --out {datasets}` first")
+    return relations
+
+
+def _calibrate(relations: list[str], datasets: Path, weights: Path, n: int, seed: int) -> None:
+    """Pick and record each model's single-relation sampling temperature (diffusion/evaluate.py)."""
+    from tqdm import tqdm
+
+    from stackitup_drake.diffusion.evaluate import calibrate_temperature, record_temperatures
+    from stackitup_drake.diffusion.sampler import RelationModels
+    from stackitup_drake.synth.datasets import RelationDataset
+
+    models = RelationModels(weights)
+    absent = [r for r in relations if r not in models]
+    if absent:
+        raise StackitupError(f"{weights}: no trained model for {', '.join(absent)}")
+    calibrated = {}
+    for rel in tqdm(relations, desc="calibrating", unit="model"):
+        calibrated[rel] = calibrate_temperature(models[rel], RelationDataset.load(datasets / f"{rel}.npz"), n, seed)
+    path = record_temperatures(weights, calibrated)
+    for rel, (temperature, rates) in calibrated.items():
+        print(f"{rel}: temperature {temperature} (validation: "
+              + ", ".join(f"{t} -> {r:.1%}" for t, r in rates.items()) + ")")
+    print(f"recorded {len(calibrated)} temperatures in {path}")
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from stackitup_drake.diffusion.sampler import default_weights_dir
+
+    if args.n < 1:
+        raise StackitupError("--n must be at least 1")
+    relations = _dataset_relations(args.datasets, args.relations)
+    _calibrate(relations, args.datasets, args.weights or default_weights_dir(), args.n, args.seed)
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    import time
+
+    from stackitup_drake.diffusion.sampler import default_weights_dir
+    from stackitup_drake.diffusion.train import TrainConfig, train_relations
+
+    datasets = args.datasets
+    relations = _dataset_relations(datasets, args.relations)
     if args.jobs < 1 or (args.steps is not None and args.steps < 1):
         raise StackitupError("--jobs and --steps must be at least 1")
     weights = args.out or default_weights_dir()
@@ -95,6 +134,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         print(f"[{k}/{len(relations)}] {summary['relation']}: loss {loss} after {summary['steps']} steps "
               f"({summary['train_examples']} examples, {summary['seconds_this_run']:.0f} s)", flush=True)
     print(f"trained {len(relations)} models in {time.perf_counter() - start:.0f} s; weights in {weights}")
+    if not args.no_calibrate:
+        _calibrate(relations, datasets, weights, CALIBRATION_EXAMPLES, args.seed)
     return 0
 
 
@@ -285,7 +326,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--datasets", type=Path, default=Path("out/datasets"), help="from `stackitup generate`")
     p.add_argument("--out", type=Path, help="weights folder (default: the package's)")
     p.add_argument("--work-dir", type=Path, default=Path("out/training"), help="checkpoints and loss logs")
+    p.add_argument("--no-calibrate", action="store_true", help="skip calibrating the sampling temperatures")
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser(
+        "calibrate",
+        help="pick each model's single-relation sampling temperature on held-out validation examples",
+        description="For each relation, sample its model at each temperature of "
+        "diffusion/evaluate.py's TEMPERATURES on the validation half of the held-out structures and record "
+        "the one whose raw samples satisfy the relation most often in the weights folder's sampling.json "
+        "(`stackitup train` does this after training).",
+    )
+    p.add_argument("--relations", nargs="+", metavar="RELATION", help="only these relations (default: all)")
+    p.add_argument("--datasets", type=Path, default=Path("out/datasets"), help="from `stackitup generate`")
+    p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
+    p.add_argument("--n", type=int, default=CALIBRATION_EXAMPLES, help="validation examples per relation")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser(
         "ground",

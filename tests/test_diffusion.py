@@ -242,3 +242,45 @@ def test_vectorised_satisfaction_of_fixed_arity_relations_matches_the_classifier
     for relation in ["center-in", "left-in"]:
         lo, hi = one[1] - one[0] / 2, one[1] + one[0] / 2
         assert satisfied(relation, *one).tolist() == [relation_holds(relation, lo[i], hi[i]) for i in range(n)]
+
+
+def test_sampling_temperature_is_calibrated_on_validation_structures_and_recorded(tmp_path):
+    """The held-out structures split into disjoint validation and test halves; calibration samples the
+    shipped left-of model at each temperature on the validation half and records its pick where
+    RelationModels finds it."""
+    import json
+    import shutil
+
+    from stackitup_drake.diffusion.evaluate import (
+        TEMPERATURES,
+        calibrate_temperature,
+        held_out_satisfaction,
+        record_temperatures,
+    )
+    from stackitup_drake.diffusion.sampler import default_weights_dir
+    from stackitup_drake.diffusion.train import TEST, VALIDATION, split_dataset
+    from stackitup_drake.synth.datasets import RelationDataset, examples_from_structure
+    from stackitup_drake.synth.generator import StructureGenerator
+
+    gen = StructureGenerator(BlockLibrary.default())
+    examples, sources = [], []
+    for index in range(40):  # held out: structures 0, 10, 20, 30; validation 0 and 20, test 10 and 30
+        found = examples_from_structure(gen.generate(index)).get("left-of", [])
+        examples += found
+        sources += [index] * len(found)
+    ds = RelationDataset.from_examples("left-of", examples, sources)
+    held = len(split_dataset(ds, 2, held_out=True).poses)
+    halves = [len(split_dataset(ds, 2, held_out=True, part=p).poses) for p in (VALIDATION, TEST)]
+    assert min(halves) > 0 and sum(halves) == held
+
+    shutil.copy(default_weights_dir() / "left-of.pt", tmp_path / "left-of.pt")
+    models = RelationModels(tmp_path)
+    assert models.temperature("left-of") == 1.0  # nothing calibrated yet
+    best, rates = calibrate_temperature(models["left-of"], ds, n=100)
+    assert best in TEMPERATURES and set(rates) == set(TEMPERATURES)
+    assert rates[best] == max(rates.values()) and rates[best] > 0.9
+    record_temperatures(tmp_path, {"left-of": (best, rates)})
+    assert json.loads((tmp_path / "sampling.json").read_text())["left-of"]["temperature"] == best
+    assert RelationModels(tmp_path).temperature("left-of") == best
+    result = held_out_satisfaction(models["left-of"], ds, n=100, temperature=best)
+    assert result.examples == min(100, halves[1]) and result.satisfied > 0.9

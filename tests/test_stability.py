@@ -56,6 +56,21 @@ CASES = {
     "knocked off by a falling neighbour": (stack(("cube_l", 0, 0), ("board", 0.07, 0), ("cube_s", 0.12, 0)), [1, 2]),
     # a bar crossing a cube: neither block has a corner inside the contact rectangle
     "bar crossing a cube": (stack(("cube_l", 0, 0), ("bar", 0.01, 0)), []),
+    # the cube's centre is 0.6 mm inside its column's edge; its side is flush with a second column's, whose
+    # top it meets in a float-rounding sliver that is no support
+    "knife edge beside a flush neighbour": (
+        stack(("column", 0, 0), ("column", -0.03 + 1e-9, 0.03), ("cube_s", 0, 0.0144)), [2]
+    ),
+    # a generated structure: a 24 cm board on two pillars carries its load 1.9 mm inside the right pillar's
+    # outer edge; tipping over it puts the whole load on that pillar, not the half it rests with
+    "lintel tipping over its outer pillar": (
+        Structure([Block(k, t, LIB[t].size, p) for k, (t, *p) in enumerate([
+            ("tall", -0.22236, 0.00566, 0.075), ("tall", -0.17001, 0.00566, 0.075),
+            ("long", -0.16605, 0.00985, 0.16), ("cube_l", -0.19058, 0.00985, 0.195),
+            ("cube_l", -0.14058, 0.00985, 0.195), ("cube_l", -0.09058, 0.00985, 0.195),
+            ("bar", -0.14058, 0.00985, 0.235), ("block", -0.17834, 0.00865, 0.265)])]),
+        [2, 3, 4, 5, 6, 7],
+    ),
 }
 SIM_CASES = [
     "single block",
@@ -69,6 +84,7 @@ SIM_CASES = [
     "block floating in the air",
     "knocked off by a falling neighbour",
     "bar crossing a cube",
+    "knife edge beside a flush neighbour",
 ]
 
 
@@ -90,6 +106,12 @@ def test_sim_hand_made(name: str) -> None:
     still = [i for i, b in enumerate(structure.blocks) if b.id not in falling]
     assert (result.displacement[still] < 0.002).all() and (result.rotation[still] < 0.02).all()
     assert result.cpu_seconds < 2.0 * len(structure)
+
+
+def test_sim_lintel_tips_over_its_outer_pillar() -> None:
+    # The simulation's verdict on the LP case above (it also knocks the pillar over).
+    structure, falling = CASES["lintel tipping over its outer pillar"]
+    assert set(falling) <= set(simulate(structure, LIB).falling)
 
 
 def brick_wall() -> Structure:

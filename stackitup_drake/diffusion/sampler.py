@@ -10,6 +10,7 @@ for all K candidate structures at once, and MLP models of one arity run stacked 
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -29,6 +30,9 @@ def default_weights_dir() -> Path:
     return Path(str(resources.files("stackitup_drake").joinpath("data", "weights")))
 
 
+SAMPLING_FILE = "sampling.json"  # per-relation sampling temperatures, beside the weights
+
+
 class RelationModels:
     """The trained denoisers, loaded lazily from a weights folder (default: the package's)."""
 
@@ -36,6 +40,15 @@ class RelationModels:
         self.dir = Path(weights_dir) if weights_dir else default_weights_dir()
         self.device = device
         self._models: dict[str, RelationDenoiser] = {}
+        self._sampling: dict | None = None
+
+    def temperature(self, relation: str) -> float:
+        """The single-relation sampling temperature calibrated for ``relation`` (``stackitup calibrate``,
+        stored in the weights folder's sampling.json); 1 where none was calibrated."""
+        if self._sampling is None:
+            path = self.dir / SAMPLING_FILE
+            self._sampling = json.loads(path.read_text()) if path.exists() else {}
+        return float(self._sampling.get(relation, {}).get("temperature", 1.0))
 
     def available(self) -> list[str]:
         return sorted(p.stem for p in self.dir.glob("*.pt"))
@@ -133,22 +146,26 @@ def sample_poses(
     return denormalise_poses(x).numpy().astype(float)
 
 
-def _ancestral_step(x: torch.Tensor, eps: torch.Tensor, ab_t: float, ab_s: float, gen) -> torch.Tensor:
-    """One DDPM reverse step from level t to the lower level s (strided), with a clipped x0 estimate."""
+def _ancestral_step(x: torch.Tensor, eps: torch.Tensor, ab_t: float, ab_s: float, gen,
+                    temperature: float = 1.0) -> torch.Tensor:
+    """One DDPM reverse step from level t to the lower level s (strided), with a clipped x0 estimate;
+    ``temperature`` scales the step's noise."""
     x0 = ((x - np.sqrt(1 - ab_t) * eps) / np.sqrt(ab_t)).clamp(-2, 2)
     if ab_s >= 1.0:
         return x0
     beta = 1 - ab_t / ab_s
     mean = (np.sqrt(ab_s) * beta / (1 - ab_t)) * x0 + (np.sqrt(ab_t / ab_s) * (1 - ab_s) / (1 - ab_t)) * x
     var = beta * (1 - ab_s) / (1 - ab_t)
-    return mean + np.sqrt(var) * torch.randn(x.shape, generator=gen)
+    return mean + temperature * np.sqrt(var) * torch.randn(x.shape, generator=gen)
 
 
 @torch.no_grad()
 def sample_single(model: RelationDenoiser, sizes_m: np.ndarray, mask: np.ndarray, tiers: np.ndarray,
-                  levels: int = 100, seed: int = 0) -> np.ndarray:
+                  levels: int = 100, seed: int = 0, temperature: float = 1.0) -> np.ndarray:
     """Raw samples of one relation model: (B, A, 3) centroids in metres for (B, A, 3) sizes (ancestral
-    sampling over ``levels`` strided steps, no composition, no refinement)."""
+    sampling over ``levels`` strided steps, no composition, no refinement). A ``temperature`` below 1
+    scales down each step's noise, drawing samples closer to the model's modes (see
+    RelationModels.temperature)."""
     gen = torch.Generator().manual_seed(seed)
     sizes = normalise_sizes(torch.as_tensor(sizes_m, dtype=torch.float32))
     m = torch.as_tensor(mask, dtype=torch.bool)
@@ -159,5 +176,5 @@ def sample_single(model: RelationDenoiser, sizes_m: np.ndarray, mask: np.ndarray
     for i, t in enumerate(ts):
         eps = model(x, sizes, tr, m, torch.full((len(x),), t, dtype=torch.long))
         s = ts[i + 1] if i + 1 < len(ts) else 0
-        x = _ancestral_step(x, eps, float(ab[t]), float(ab[s]), gen) * m[..., None]
+        x = _ancestral_step(x, eps, float(ab[t]), float(ab[s]), gen, temperature) * m[..., None]
     return denormalise_poses(x).numpy().astype(float)

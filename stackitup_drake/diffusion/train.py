@@ -7,7 +7,8 @@ so an interrupted run resumes where it stopped; the loss log is ``<work_dir>/<re
 finished model is saved compactly (float16 weights and its spec) as ``<weights_dir>/<relation>.pt``,
 loadable with ``torch.load(..., weights_only=True)``.
 
-Examples from one structure in ten (by structure index) are held out for evaluation.
+Examples from one structure in ten (by structure index) are held out: half of those structures validate
+the sampling temperature (diffusion/evaluate.py), the other half test the models.
 """
 
 from __future__ import annotations
@@ -75,9 +76,17 @@ class Split:
     mask: torch.Tensor  # (M, K) bool
 
 
-def split_dataset(ds: RelationDataset, arity: int, held_out: bool) -> Split:
-    """The training (or held-out) examples, padded or cut to ``arity`` slots."""
+VALIDATION, TEST = "validation", "test"  # the two halves of the held-out structures
+
+
+def split_dataset(ds: RelationDataset, arity: int, held_out: bool, part: str | None = None) -> Split:
+    """The training (or held-out) examples, padded or cut to ``arity`` slots; ``part`` (VALIDATION or
+    TEST) takes one half of the held-out structures, alternating by structure index."""
     keep = (ds.structure % HELD_OUT_EVERY == 0) == held_out
+    if held_out and part is not None:
+        if part not in (VALIDATION, TEST):
+            raise ValueError(f"part must be {VALIDATION!r} or {TEST!r}, not {part!r}")
+        keep &= ((ds.structure // HELD_OUT_EVERY) % 2 == 0) == (part == VALIDATION)
     keep &= ds.mask.sum(axis=1) <= arity
     k = min(arity, ds.sizes.shape[1])
 

@@ -21,6 +21,10 @@ DEFAULT_DENSITY = 600.0
 # A bottom face within 1 mm of a top face rests on it; overlaps of 1 mm or less in some axis are not
 # interpenetration (rounding in structure files and sketch grounding leaves sub-millimetre overlaps).
 CONTACT_TOL = 1e-3
+# A support rectangle narrower than this in x or y is no support: a block whose side is flush with a
+# neighbour's side overlaps its top face by a float-rounding sliver (1e-17 m), and the LP would lean on it
+# as on a line support, though the simulator's contact patch there has no area to push with.
+MIN_SUPPORT_WIDTH = 0.5e-3
 PENETRATION_TOL = 1e-3
 # The blocks' hydroelastic modulus in the simulator (sim.py); the LP models the compliance it brings.
 # Softer blocks lean: slender towers sway over as a whole (at 3e7 Pa, 3 of 150 random structures stood
@@ -102,7 +106,7 @@ def support_contacts(lo: np.ndarray, hi: np.ndarray, tol: float = CONTACT_TOL) -
     rests = (
         (np.abs(lo[:, None, 2] - hi[None, :, 2]) <= tol)
         & (centre_z[:, None] > centre_z[None, :])
-        & (xy_hi > xy_lo).all(axis=2)
+        & (xy_hi - xy_lo > MIN_SUPPORT_WIDTH).all(axis=2)
     )
     upper, lower = np.nonzero(rests)
     on_table = np.nonzero(lo[:, 2] <= tol)[0]

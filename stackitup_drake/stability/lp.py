@@ -16,8 +16,8 @@ mechanism (separation costs nothing), so the falling blocks are taken away and t
 until nothing more moves: a block that loses its support falls with it.
 
 Two corrections make the rigid model agree with the simulator's compliant blocks: support rectangles
-shrink by a knife-edge margin that grows with the load they carry, and towers that pass the LP are
-checked for swaying over as a whole (``sway``).
+shrink by a knife-edge margin that grows with the load on the edge as the block tips over it, and
+towers that pass the LP are checked for swaying over as a whole (``sway``).
 """
 
 from __future__ import annotations
@@ -105,10 +105,30 @@ def knife_edge_margins(
     contacts: Contacts, lo: np.ndarray, hi: np.ndarray, carried: np.ndarray, load_centre: np.ndarray, modulus: float
 ) -> np.ndarray:
     """(K, 2) margins (m) for the x and y edges of each rectangle: the P-delta knife edge (see top) under
-    the ``carried`` mass through the rectangle, its centre of mass at ``load_centre`` (see carried_loads)."""
-    lean = GRAVITY * carried * (load_centre[contacts.upper, 2] - lo[contacts.upper, 2])  # W h
+    the load that presses on the edge when its block tips over it (:func:`pivot_loads`), its centre of
+    mass at ``load_centre`` (see carried_loads)."""
+    height = load_centre[contacts.upper, 2] - lo[contacts.upper, 2]
+    lean = GRAVITY * pivot_loads(contacts, carried) * height[:, None]  # W h
     line = (contacts.hi - contacts.lo)[:, ::-1]  # an x edge runs along y
-    return KNIFE_EDGE_BASE + KNIFE_EDGE_PDELTA * np.cbrt((lean * _depth(contacts, lo, hi) / modulus)[:, None] / line)
+    return KNIFE_EDGE_BASE + KNIFE_EDGE_PDELTA * np.cbrt(lean * _depth(contacts, lo, hi)[:, None] / modulus / line)
+
+
+def pivot_loads(contacts: Contacts, carried: np.ndarray) -> np.ndarray:
+    """(K, 2) mass on each rectangle's x edges and y edges as its upper block tips over them. A block
+    tipping over an x edge of one support lifts off every support whose x extent does not reach that
+    edge line: a lintel tipping over the outer edge of one pillar puts its whole load on that pillar,
+    not the half it rests with. Rectangles of one block whose extents overlap along the axis share the
+    edge line, and the load, in proportion to what they carry at rest (``carried``, per rectangle)."""
+    total = np.zeros(int(contacts.upper.max()) + 1 if len(carried) else 0)
+    np.add.at(total, contacts.upper, carried)
+    same_block = contacts.upper[:, None] == contacts.upper[None, :]
+    loads = np.empty((len(carried), 2))
+    for axis in (0, 1):
+        lo, hi = contacts.lo[:, axis], contacts.hi[:, axis]
+        shares_line = same_block & (np.minimum(hi[:, None], hi[None]) > np.maximum(lo[:, None], lo[None]))
+        sharing = shares_line.astype(float) @ carried
+        loads[:, axis] = total[contacts.upper] * carried / np.maximum(sharing, 1e-12)
+    return loads
 
 
 def _depth(contacts: Contacts, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
