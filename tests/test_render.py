@@ -1,9 +1,9 @@
-"""The synthetic sketch renderer: determinism, box geometry, styles, papers, other libraries, speed."""
+"""The synthetic sketch renderer: determinism, box geometry, styles, papers, other libraries (its speed:
+benchmarks/render_speed.py)."""
 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import cv2
@@ -215,13 +215,3 @@ def test_bad_input_is_refused(library):
         render_sketch([["cube_s", 0.0, -0.01, 0.03, 0.02]], library)
     with pytest.raises(ValueError, match="px_per_m"):
         render_sketch(BRIDGE, library, px_per_m=-5.0)
-
-
-def test_rendering_is_fast(library):
-    render_sketch(STEPS, library, seed=0)  # warm-up
-    times = []
-    for seed in range(8):
-        start = time.perf_counter()
-        render_sketch(STEPS, library, style=STYLES[seed % 4], paper=PAPERS[seed % 3], seed=seed)
-        times.append(time.perf_counter() - start)
-    assert np.median(times) < 0.1  # typically 15-40 ms on one core; training renders many thousands
