@@ -82,6 +82,11 @@ def test_check_command(tmp_path):
 
 
 def test_help_for_every_command():
-    for cmd in ("parse", "check", "generate", "train", "ground"):
+    for cmd in ("parse", "check", "generate", "train", "calibrate", "ground"):
         proc = run(cmd, "--help")
         assert proc.returncode == 0 and "usage: stackitup" in proc.stdout
+
+
+def test_calibrate_without_datasets_is_a_clear_error(tmp_path):
+    proc = run("calibrate", "--datasets", str(tmp_path / "none"), "--relations", "left-of")
+    assert proc.returncode == 2 and "stackitup generate" in proc.stderr and "Traceback" not in proc.stderr

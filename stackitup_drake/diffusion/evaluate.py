@@ -80,6 +80,7 @@ def record_temperatures(weights_dir: str | Path, calibrated: dict[str, tuple[flo
     table = json.loads(path.read_text()) if path.exists() else {}
     for relation, (temperature, rates) in calibrated.items():
         table[relation] = {"temperature": temperature,
-                           "validation_satisfied": {str(t): round(r, 4) for t, r in rates.items()}}
+                           "validation_satisfied": {str(t): None if np.isnan(r) else round(r, 4)
+                                                    for t, r in rates.items()}}  # None: no validation examples
     write_json_atomic(path, dict(sorted(table.items())))
     return path
