@@ -41,6 +41,34 @@ class HeldOutResult:
 KNIFE_EDGE_MARGIN = min(TrainConfig().robust_margins)
 
 
+@dataclass
+class _Draw:
+    """Up to ``n`` held-out examples of one part, drawn once: sizes and true centroids in metres."""
+
+    sizes: np.ndarray
+    truth: np.ndarray
+    mask: np.ndarray
+    tiers: np.ndarray
+
+
+def _draw(model, dataset: RelationDataset, n: int, seed: int, part: str | None) -> _Draw | None:
+    split = split_dataset(dataset, model.spec.arity, held_out=True, part=part)
+    if len(split.sizes) == 0:
+        return None
+    idx = np.random.default_rng(seed).choice(len(split.sizes), size=min(n, len(split.sizes)), replace=False)
+    return _Draw((split.sizes[idx] * SCALE).numpy().astype(float),
+                 denormalise_poses(split.poses[idx]).numpy().astype(float),
+                 split.mask[idx].numpy(), split.tiers[idx].numpy())
+
+
+def _satisfied(model, draw: _Draw, seed: int, levels: int, temperature: float) -> np.ndarray:
+    """(B,) bool: does each raw sample for the drawn geometries satisfy the model's relation?"""
+    with torch.no_grad():
+        pos = sample_single(model, draw.sizes, draw.mask, draw.tiers, levels=levels, seed=seed,
+                            temperature=temperature)
+    return satisfied(model.spec.relation, draw.sizes, pos, draw.mask, draw.tiers)
+
+
 def held_out_satisfaction(model, dataset: RelationDataset, n: int = 500, seed: int = 0, levels: int = 100,
                           temperature: float = 1.0, part: str | None = TEST,
                           margin: float = KNIFE_EDGE_MARGIN) -> HeldOutResult:
@@ -49,27 +77,23 @@ def held_out_satisfaction(model, dataset: RelationDataset, n: int = 500, seed: i
     itself keeps its relation under nudges of ``margin`` (the training filter, :func:`margin.robust`): an
     example that holds only on a classifier's knife edge is a geometry the generator should not have
     produced, and one the filter keeps out of training."""
-    split = split_dataset(dataset, model.spec.arity, held_out=True, part=part)
-    if len(split.sizes) == 0:
+    draw = _draw(model, dataset, n, seed, part)
+    if draw is None:
         return HeldOutResult(float("nan"), float("nan"), float("nan"), 0)
-    rng = np.random.default_rng(seed)
-    idx = rng.choice(len(split.sizes), size=min(n, len(split.sizes)), replace=False)
-    sizes = (split.sizes[idx] * SCALE).numpy().astype(float)
-    mask, tiers = split.mask[idx].numpy(), split.tiers[idx].numpy()
-    with torch.no_grad():
-        pos = sample_single(model, sizes, mask, tiers, levels=levels, seed=seed, temperature=temperature)
-    ok = satisfied(model.spec.relation, sizes, pos, mask, tiers)
-    truth = denormalise_poses(split.poses[idx]).numpy().astype(float)
-    keep = robust(model.spec.relation, sizes, truth, mask, tiers, margin, seed=seed)
+    ok = _satisfied(model, draw, seed, levels, temperature)
+    keep = robust(model.spec.relation, draw.sizes, draw.truth, draw.mask, draw.tiers, margin, seed=seed)
     on_robust = float(ok[keep].mean()) if keep.any() else float("nan")
-    return HeldOutResult(float(ok.mean()), float(keep.mean()), on_robust, len(idx))
+    return HeldOutResult(float(ok.mean()), float(keep.mean()), on_robust, len(ok))
 
 
 def calibrate_temperature(model, dataset: RelationDataset, n: int = 500, seed: int = 0, levels: int = 100,
                           temperatures: tuple[float, ...] = TEMPERATURES) -> tuple[float, dict[float, float]]:
     """The temperature (of ``temperatures``, the first on ties) whose raw samples satisfy the relation most
-    often on the validation half of the held-out structures, and every temperature's rate."""
-    rates = {t: held_out_satisfaction(model, dataset, n, seed, levels, t, VALIDATION).satisfied for t in temperatures}
+    often on the validation half of the held-out structures, and every temperature's rate (nan: no
+    validation examples)."""
+    draw = _draw(model, dataset, n, seed, VALIDATION)
+    rates = {t: float("nan") if draw is None else float(_satisfied(model, draw, seed, levels, t).mean())
+             for t in temperatures}
     best = max(temperatures, key=lambda t: (np.nan_to_num(rates[t], nan=-1.0), -temperatures.index(t)))
     return best, rates
 

@@ -108,19 +108,19 @@ def knife_edge_margins(
     the load that presses on the edge when its block tips over it (:func:`pivot_loads`), its centre of
     mass at ``load_centre`` (see carried_loads)."""
     height = load_centre[contacts.upper, 2] - lo[contacts.upper, 2]
-    lean = GRAVITY * pivot_loads(contacts, carried) * height[:, None]  # W h
+    lean = GRAVITY * pivot_loads(contacts, carried, len(lo)) * height[:, None]  # W h
     line = (contacts.hi - contacts.lo)[:, ::-1]  # an x edge runs along y
     return KNIFE_EDGE_BASE + KNIFE_EDGE_PDELTA * np.cbrt(lean * _depth(contacts, lo, hi)[:, None] / modulus / line)
 
 
-def pivot_loads(contacts: Contacts, carried: np.ndarray) -> np.ndarray:
+def pivot_loads(contacts: Contacts, carried: np.ndarray, n: int) -> np.ndarray:
     """(K, 2) mass on each rectangle's x edges and y edges as its upper block tips over them. A block
     tipping over an x edge of one support lifts off every support whose x extent does not reach that
     edge line: a lintel tipping over the outer edge of one pillar puts its whole load on that pillar,
     not the half it rests with. Rectangles of one block whose extents overlap along the axis share the
-    edge line, and the load, in proportion to what they carry at rest (``carried``, per rectangle)."""
-    total = np.zeros(int(contacts.upper.max()) + 1 if len(carried) else 0)
-    np.add.at(total, contacts.upper, carried)
+    edge line, and the load, in proportion to what they carry at rest (``carried``, per rectangle, of
+    ``n`` blocks)."""
+    total = np.bincount(contacts.upper, weights=carried, minlength=n)  # each block's whole load
     same_block = contacts.upper[:, None] == contacts.upper[None, :]
     loads = np.empty((len(carried), 2))
     for axis in (0, 1):
