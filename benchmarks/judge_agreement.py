@@ -306,21 +306,27 @@ def agreement_table(results: list[Verdicts]) -> str:
 
 
 def lp_timings(seed: int, sizes: tuple[int, ...] = (5, 10, 30, 100), count: int = 20, repeats: int = 5) -> str:
-    """Median and 90th-percentile LP wall time over ``count`` random structures of each size."""
+    """Median and 90th-percentile LP wall time over ``count`` random structures of exactly each size
+    (towers only up to TALLEST blocks, so the larger sizes are walls and bridges), and the medians over
+    the structures that stand and those that do not (the latter take two or more LP rounds)."""
     rng = np.random.default_rng(seed)
-    lines = [f"{'blocks':>6s} {'median ms':>9s} {'p90 ms':>7s} {'unstable':>8s}"]
+    lines = [f"{'blocks':>6s} {'median ms':>9s} {'p90 ms':>7s} {'unstable':>8s} {'stable: median':>14s} "
+             f"{'unstable: median':>16s}"]
     for n in sizes:
-        times, unstable = [], 0
+        times, stands = [], []
+        families = ["tower", "wall", "bridge"] if n <= TALLEST else ["wall", "bridge"]
         for _ in range(count):
-            structure = FAMILIES[rng.choice(["tower", "wall", "bridge"])](rng, n)
-            unstable += not lp_stability(structure, LIBRARY).stable
+            structure = FAMILIES[rng.choice(families)](rng, n)
+            stable = lp_stability(structure, LIBRARY).stable
             for _ in range(repeats):
                 start = time.perf_counter()
                 lp_stability(structure, LIBRARY)
                 times.append(time.perf_counter() - start)
-        lines.append(
-            f"{n:6d} {1000 * np.median(times):9.2f} {1000 * np.percentile(times, 90):7.2f} {unstable:5d}/{count}"
-        )
+                stands.append(stable)
+        ms, stands = 1000 * np.array(times), np.array(stands)
+        by = [f"{np.median(ms[stands == s]):.2f}" if (stands == s).any() else "-" for s in (True, False)]
+        lines.append(f"{n:6d} {np.median(ms):9.2f} {np.percentile(ms, 90):7.2f} {(~stands).sum() // repeats:5d}/{count}"
+                     f" {by[0]:>14s} {by[1]:>16s}")
     return "\n".join(lines)
 
 

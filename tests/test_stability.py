@@ -14,8 +14,17 @@ from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.errors import StructureError
 from stackitup_drake.stability import build_scene, lp_stability, simulate, validate_structure
 from stackitup_drake.stability.check import check_structure
-from stackitup_drake.stability.geometry import block_masses, rest_heights, support_contacts
+import stackitup_drake.stability.lp as lp_module
+from stackitup_drake.stability.geometry import (
+    HYDROELASTIC_MODULUS,
+    block_masses,
+    carried_loads,
+    rest_heights,
+    support_contacts,
+    upward_closure,
+)
 from stackitup_drake.stability.metrics import stability_score
+from stackitup_drake.synth.generator import StructureGenerator
 
 LIB = BlockLibrary.default()
 
@@ -160,6 +169,44 @@ def test_lp_slender_tower_sways_over() -> None:
     ]
     structure = stack(*spec)
     assert lp_stability(structure, LIB).falling == [4, 5, 6, 7, 8]
+
+
+def _plain_lp_falling(structure: Structure) -> list[int]:
+    """The LP judge without its shortcuts (towers judged in closed form and taken out of the LP, groups
+    shown to stand not judged again): one mechanism LP over every standing block per round."""
+    lo, hi = structure.lo_hi()
+    mass, n = block_masses(structure, LIB), len(structure)
+    contacts, standing = support_contacts(lo, hi), np.ones(n, dtype=bool)
+    own = np.stack([mass / mass.mean(), np.zeros(n), np.zeros(n)], axis=1)
+    while True:
+        live = lp_module.between(contacts, standing)
+        carried, load_centre = carried_loads(live, lo, hi, mass)
+        margins = lp_module.knife_edge_margins(live, lo, hi, carried, load_centre, HYDROELASTIC_MODULUS)
+        moving = lp_module.mechanism(lp_module.shrink(live, margins), (lo + hi) / 2, own, standing)
+        if not moving.any():
+            reach = upward_closure(live, n)
+            tower = lp_module.towers(live, reach, n)
+            moving = lp_module.sway(live, lo, hi, carried, load_centre, HYDROELASTIC_MODULUS, reach, tower)
+        if not moving.any():
+            return [b.id for b, s in zip(structure.blocks, standing) if not s]
+        standing &= ~moving
+
+
+def test_lp_shortcuts_change_no_verdict() -> None:
+    """Generated structures, and copies with a few blocks shifted 2 mm to 2 cm (many then fall)."""
+    generator = StructureGenerator(LIB)
+    rng = np.random.default_rng(0)
+    unstable = 0
+    for seed in range(40):
+        structure = generator.generate(seed)
+        blocks = [Block(b.id, b.type, b.size, b.position.copy()) for b in structure.blocks]
+        for b in rng.choice(blocks, size=min(3, len(blocks)), replace=False):
+            b.position[0] += rng.choice([-1, 1]) * rng.uniform(0.002, 0.02)
+        for candidate in (structure, Structure(blocks)):
+            falling = lp_stability(candidate, LIB, validate=False).falling
+            assert falling == _plain_lp_falling(candidate)
+            unstable += bool(falling)
+    assert unstable >= 10  # the shifted copies exercise the rounds after a collapse
 
 
 def test_lp_empty_structure() -> None:

@@ -126,40 +126,42 @@ def carried_loads(
     A block carries its own mass and its share of what rests on it, and passes that load down to its
     supports in proportion to the contact areas (a rough but linear stand-in for the statically
     indeterminate force distribution). On a single support the load stands over its centre of mass, on
-    several it is taken to press on each at the centre of the contact rectangle, at its own height."""
+    several it is taken to press on each at the centre of the contact rectangle, at its own height.
+
+    Passing loads down is linear, so the carried masses m and first moments solve (I - P) m = own, with
+    P[lower, upper] the share of the upper block's load that goes to the lower one; the supports form a
+    DAG, so I - P is triangular in height order and always invertible."""
     n = len(lo)
     area = np.prod(contacts.hi - contacts.lo, axis=1)
-    supported = np.zeros(n)
-    np.add.at(supported, contacts.upper, area)
+    supported = np.bincount(contacts.upper, weights=area, minlength=n)
     fraction = area / supported[contacts.upper]
     alone = (np.bincount(contacts.upper, minlength=n) == 1)[contacts.upper]
     on_block = contacts.lower != TABLE
     up, down, part = contacts.upper[on_block], contacts.lower[on_block], fraction[on_block]
+    single = alone[on_block]
+    share = np.eye(n)  # I - P
+    np.add.at(share, (down, up), -part)
+    alone_share = np.eye(n)  # I - P over single supports only: there the load passes at its own centre
+    np.add.at(alone_share, (down[single], up[single]), -part[single])
+    centre = (lo + hi) / 2
+    carried = np.linalg.solve(share, np.stack([mass, mass * centre[:, 2]], axis=1))
+    # Several supports: the share of the load, whatever its centre, presses at the rectangle's centre.
+    at_rectangles = np.zeros((n, 2))
     rect_centre = ((contacts.lo + contacts.hi) / 2)[on_block]
-    own = mass[:, None] * np.concatenate([np.ones((n, 1)), (lo + hi) / 2], axis=1)  # mass and first moments
-    carried = own
-    for _ in range(n):  # the supports form a DAG: exact after (depth + 1) rounds
-        centre = carried[:, 1:] / carried[:, :1]
-        at = np.where(alone[on_block, None], centre[up, :2], rect_centre)
-        passed = (part * carried[up, 0])[:, None] * np.concatenate([np.ones((len(up), 1)), at, centre[up, 2:]], axis=1)
-        deeper = own.copy()
-        np.add.at(deeper, down, passed)
-        if np.array_equal(deeper, carried):
-            break
-        carried = deeper
-    return carried[contacts.upper, 0] * fraction, carried[:, 1:] / carried[:, :1]
+    np.add.at(at_rectangles, down[~single], (part * carried[up, 0])[~single, None] * rect_centre[~single])
+    moments_xy = np.linalg.solve(alone_share, mass[:, None] * centre[:, :2] + at_rectangles)
+    load_centre = np.concatenate([moments_xy, carried[:, 1:]], axis=1) / carried[:, :1]
+    return carried[contacts.upper, 0] * fraction, load_centre
 
 
 def upward_closure(contacts: Contacts, n: int) -> np.ndarray:
     """(N, N) boolean: [i, j] is True when block j is block i or rests on it, directly or through others."""
-    reach = np.eye(n, dtype=bool)
+    # (I - B)^-1 = I + B + B^2 + ... counts the upward paths from i to j (B, the adjacency of a DAG, is
+    # nilpotent); the counts are whole numbers, so > 0.5 reads them despite rounding.
+    step = np.eye(n)
     on_block = contacts.lower != TABLE
-    reach[contacts.lower[on_block], contacts.upper[on_block]] = True
-    while True:  # each squaring doubles the length of the paths covered
-        longer = (reach.astype(np.int32) @ reach.astype(np.int32)) > 0
-        if (longer == reach).all():
-            return reach
-        reach = longer
+    step[contacts.lower[on_block], contacts.upper[on_block]] = -1.0
+    return np.linalg.inv(step) > 0.5
 
 
 def rest_heights(lo: np.ndarray, hi: np.ndarray, contacts: Contacts) -> np.ndarray:

@@ -56,6 +56,7 @@ KNIFE_EDGE_PDELTA = 1.71
 _LENGTH_SCALE = 0.1
 _MOVING_TOL = 1e-7  # |y| above this (y is in [-1, 1]) is a moving block
 _WORK_TOL = 1e-9  # an optimum above -_WORK_TOL (weights are normalised to mean 1) means nothing moves
+_INSIDE_TOL = 1e-9  # m: a tower's load this close to its support rectangle is on it
 
 
 @dataclass(frozen=True)
@@ -87,18 +88,93 @@ def lp_stability(
     centre = (lo + hi) / 2
     contacts = support_contacts(lo, hi)
     standing = np.ones(n, dtype=bool)
+    proven = np.zeros(n, dtype=bool)  # blocks of groups shown to stand, untouched since
+    weight = mass / mass.mean()
     while True:
-        live = between(contacts, standing)
+        live = supported(contacts, standing)
         carried, load_centre = carried_loads(live, lo, hi, mass)
-        margins = knife_edge_margins(live, lo, hi, carried, load_centre, modulus)
-        moving = mechanism(shrink(live, margins), centre, mass / mass.mean(), standing)
+        shrunk = shrink(live, knife_edge_margins(live, lo, hi, carried, load_centre, modulus))
+        reach = upward_closure(live, n)
+        tower = towers(live, reach, n)
+        judged = standing & ~proven
+        if tipping_towers(shrunk, load_centre, tower):  # the full LP decides which of them fall
+            moving = mechanism(shrunk, centre, _own_loads(weight), judged)
+        else:
+            moving = mechanism(*condense(shrunk, centre, weight, carried / mass.mean(), load_centre, tower),
+                               judged & ~tower)
+        # The mechanism LP is separable over groups of blocks resting on each other: a group with no
+        # moving block stands, and stays proven until a block of it falls.
+        group = groups(live, n)
+        proven = (proven | judged) & ~np.isin(group, group[moving])
         if not moving.any():
-            moving = sway(live, lo, hi, carried, load_centre, modulus)
+            moving = sway(live, lo, hi, carried, load_centre, modulus, reach, tower)
+            proven &= ~np.isin(group, group[moving])
         if not moving.any():
             break
         standing &= ~moving
     ids = np.array(structure.ids)
     return LPResult(stable=bool(standing.all()), stability=float(standing.mean()), falling=ids[~standing].tolist())
+
+
+def supported(contacts: Contacts, standing: np.ndarray) -> Contacts:
+    """The contacts between standing blocks, after taking away (from ``standing``, in place) every block
+    left resting on nothing, and then those resting only on them, and so on."""
+    while True:
+        live = between(contacts, standing)
+        loose = standing & (np.bincount(live.upper, minlength=len(standing)) == 0)
+        if not loose.any():
+            return live
+        standing &= ~loose
+
+
+def groups(contacts: Contacts, n: int) -> np.ndarray:
+    """(N,) label of each block's group: the connected components of blocks resting on each other."""
+    linked = np.eye(n)
+    on_block = contacts.lower != TABLE
+    linked[contacts.upper[on_block], contacts.lower[on_block]] = 1
+    linked[contacts.lower[on_block], contacts.upper[on_block]] = 1
+    while True:  # each squaring doubles the length of the paths covered
+        wider = np.minimum(linked @ linked, 1.0)
+        if np.array_equal(wider, linked):
+            return linked.argmax(axis=1)  # the lowest index in the group
+        linked = wider
+
+
+def towers(contacts: Contacts, reach: np.ndarray, n: int) -> np.ndarray:
+    """(N,) mask of the blocks that rest on exactly one support and carry only such blocks. Their
+    equilibrium is determined: each joint carries the whole load above it, pressing at its centre of mass."""
+    single = np.bincount(contacts.upper, minlength=n) == 1
+    return single & ~(reach & ~single[None, :]).any(axis=1)
+
+
+def tipping_towers(shrunk: Contacts, load_centre: np.ndarray, tower: np.ndarray) -> bool:
+    """Does any tower joint's load have its centre of mass outside its (shrunk) support rectangle?"""
+    joint = tower[shrunk.upper]
+    at = load_centre[shrunk.upper[joint], :2]
+    return bool(((at < shrunk.lo[joint] - _INSIDE_TOL) | (at > shrunk.hi[joint] + _INSIDE_TOL)).any())
+
+
+def _own_loads(weight: np.ndarray) -> np.ndarray:
+    """(N, 3) loads of blocks carrying only their own weight, at their centres: no tipping moments."""
+    return np.stack([weight, np.zeros_like(weight), np.zeros_like(weight)], axis=1)
+
+
+def condense(
+    shrunk: Contacts, centre: np.ndarray, weight: np.ndarray, carried: np.ndarray, load_centre: np.ndarray,
+    tower: np.ndarray,
+) -> tuple[Contacts, np.ndarray, np.ndarray, np.ndarray]:
+    """The mechanism LP's input with the (standing) towers taken out: each tower's load becomes a point
+    load at its centre of mass on the block it stands on. Returns the remaining contacts, the block
+    centres, and each block's load as vertical force and tipping moments, (N, 3), in the LP's scale."""
+    load = np.zeros((len(centre), 3))
+    load[:, 0] = weight
+    foot = tower[shrunk.upper] & ~tower[np.maximum(shrunk.lower, 0)] & (shrunk.lower != TABLE)
+    on, w = shrunk.lower[foot], carried[foot]
+    arm = (load_centre[shrunk.upper[foot], :2] - centre[on, :2]) / _LENGTH_SCALE
+    np.add.at(load, on, np.stack([w, w * arm[:, 1], -w * arm[:, 0]], axis=1))
+    keep = ~tower[shrunk.upper]
+    rest = Contacts(shrunk.upper[keep], shrunk.lower[keep], shrunk.lo[keep], shrunk.hi[keep])
+    return rest, centre, load
 
 
 def knife_edge_margins(
@@ -138,7 +214,8 @@ def _depth(contacts: Contacts, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def sway(
-    contacts: Contacts, lo: np.ndarray, hi: np.ndarray, carried: np.ndarray, load_centre: np.ndarray, modulus: float
+    contacts: Contacts, lo: np.ndarray, hi: np.ndarray, carried: np.ndarray, load_centre: np.ndarray, modulus: float,
+    reach: np.ndarray, tower: np.ndarray,
 ) -> np.ndarray:
     """(N,) mask of the blocks above the lowest joint of a tower that sways over (none: it stands).
 
@@ -150,11 +227,8 @@ def sway(
     With a single joint this is the knife-edge margin again; a slender tower of several joints close to
     their margins sways over as a whole, as it does in the simulator."""
     n = len(lo)
-    reach = upward_closure(contacts, n)
-    single = np.bincount(contacts.upper, minlength=n) == 1
-    # Towers only: the joint's block and everything on it stand on one support each (where a block rests
-    # on several, where its load goes depends on the whole structure's equilibrium, which the LP judges).
-    tower = single & ~(reach & ~single[None, :]).any(axis=1)
+    # Towers only (``tower``, see towers(); ``reach``, upward_closure): where a block rests on several
+    # supports, where its load goes depends on the whole structure's equilibrium, which the LP judges.
     joint = np.nonzero(tower[contacts.upper])[0]
     upper = contacts.upper[joint]
     lean = GRAVITY * carried[joint] * (load_centre[upper, 2] - lo[upper, 2])  # W h
@@ -204,19 +278,31 @@ def between(contacts: Contacts, standing: np.ndarray) -> Contacts:
     return Contacts(contacts.upper[keep], contacts.lower[keep], contacts.lo[keep], contacts.hi[keep])
 
 
-def mechanism(contacts: Contacts, centre: np.ndarray, weight: np.ndarray, mobile: np.ndarray) -> np.ndarray:
+def mechanism(contacts: Contacts, centre: np.ndarray, load: np.ndarray, mobile: np.ndarray) -> np.ndarray:
     """(N,) mask of the ``mobile`` blocks that move in the optimal collapse mechanism (none: it stands).
 
-    The other blocks of ``contacts`` are held fixed; blocks in no contact are gone."""
+    ``load`` (N, 3) is each block's vertical load and its two moments about the block's centre in the
+    variables' scale (see _dual_rows): the work its motion y does is load . y. The other blocks of
+    ``contacts`` are held fixed; blocks in no contact are gone."""
     n = len(centre)
-    start, index, value = _dual_rows(contacts.upper, contacts.lower, contacts.lo, contacts.hi, centre)
-    bound = np.repeat(mobile, 3).astype(float)
-    cost = np.zeros(3 * n)
-    cost[0::3] = weight * mobile
-    y, work = _solve(cost, -bound, bound, start, index, value)
+    moving = np.zeros(n, dtype=bool)
+    block = np.flatnonzero(mobile)
+    if not len(block):
+        return moving
+    # Only the mobile blocks are variables; a contact with a fixed lower block is one with the table.
+    column = np.full(n, TABLE)
+    column[block] = np.arange(len(block))
+    keep = mobile[contacts.upper]
+    lower = column[np.maximum(contacts.lower[keep], 0)]
+    lower[contacts.lower[keep] == TABLE] = TABLE
+    start, index, value = _dual_rows(column[contacts.upper[keep]], lower, contacts.lo[keep], contacts.hi[keep],
+                                     centre[block])
+    bound = np.ones(3 * len(block))
+    y, work = _solve(load[block].ravel(), -bound, bound, start, index, value)
     if work > -_WORK_TOL:
-        return np.zeros(n, dtype=bool)
-    return np.abs(y.reshape(n, 3)).max(axis=1) > _MOVING_TOL
+        return moving
+    moving[block] = np.abs(y.reshape(-1, 3)).max(axis=1) > _MOVING_TOL
+    return moving
 
 
 def _dual_rows(
