@@ -22,6 +22,7 @@ towers that pass the LP are checked for swaying over as a whole (``sway``).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import highspy
@@ -105,10 +106,10 @@ def lp_stability(
         # The mechanism LP is separable over groups of blocks resting on each other: a group with no
         # moving block stands, and stays proven until a block of it falls.
         group = groups(live, n)
-        proven = (proven | judged) & ~np.isin(group, group[moving])
+        proven = (proven | judged) & ~_same_group(group, moving)
         if not moving.any():
             moving = sway(live, lo, hi, carried, load_centre, modulus, reach, tower)
-            proven &= ~np.isin(group, group[moving])
+            proven &= ~_same_group(group, moving)
         if not moving.any():
             break
         standing &= ~moving
@@ -138,6 +139,13 @@ def groups(contacts: Contacts, n: int) -> np.ndarray:
         if np.array_equal(wider, linked):
             return linked.argmax(axis=1)  # the lowest index in the group
         linked = wider
+
+
+def _same_group(group: np.ndarray, blocks: np.ndarray) -> np.ndarray:
+    """(N,) mask of the blocks in the same group as any of ``blocks`` (a mask)."""
+    hit = np.zeros(len(group), dtype=bool)
+    hit[group[blocks]] = True
+    return hit[group]
 
 
 def towers(contacts: Contacts, reach: np.ndarray, n: int) -> np.ndarray:
@@ -333,19 +341,30 @@ def _dual_rows(
     return start, cols[used], vals[used]
 
 
+_SOLVERS = threading.local()
+
+
+def _solver() -> highspy._core._Highs:
+    """This thread's HiGHS instance (a new one costs 0.15 ms, a third of a small LP's solve)."""
+    h = getattr(_SOLVERS, "highs", None)
+    if h is None:
+        # The public highspy.Highs prints a banner on stdout at construction (from C, so it cannot be
+        # captured), which would corrupt the CLI's JSON; the pybind core class is the same solver, quiet.
+        h = _SOLVERS.highs = highspy._core._Highs()
+        h.setOptionValue("output_flag", False)
+        # Measured on random 5-100 block structures: presolve costs more than it saves on these small LPs
+        # (1.3-2x), and dual simplex with Dantzig pricing is 10-25% faster than primal or the defaults.
+        h.setOptionValue("presolve", "off")
+        h.setOptionValue("simplex_strategy", 1)
+        h.setOptionValue("simplex_dual_edge_weight_strategy", 0)
+    return h
+
+
 def _solve(
     cost: np.ndarray, lower: np.ndarray, upper: np.ndarray, start: np.ndarray, index: np.ndarray, value: np.ndarray
 ) -> tuple[np.ndarray, float]:
     """min cost'y s.t. rows(y) >= 0, lower <= y <= upper, with HiGHS; returns (y, optimum)."""
-    # The public highspy.Highs prints a banner on stdout at construction (from C, so it cannot be
-    # captured), which would corrupt the CLI's JSON; the pybind core class is the same solver, quiet.
-    h = highspy._core._Highs()
-    h.setOptionValue("output_flag", False)
-    # Measured on random 5-100 block structures: presolve costs more than it saves on these small LPs
-    # (1.3-2x), and dual simplex with Dantzig pricing is 10-25% faster than primal or the defaults.
-    h.setOptionValue("presolve", "off")
-    h.setOptionValue("simplex_strategy", 1)
-    h.setOptionValue("simplex_dual_edge_weight_strategy", 0)
+    h = _solver()
     lp = highspy.HighsLp()
     lp.num_col_ = len(cost)
     lp.num_row_ = len(start) - 1
