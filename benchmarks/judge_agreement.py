@@ -2,6 +2,8 @@
 
     python benchmarks/judge_agreement.py --n 500 --seed 0 --workers 2 [--source patterns] [--verdicts FILE]
     python benchmarks/judge_agreement.py --knife-edge     # the measurement behind lp.py's knife-edge model
+    python benchmarks/judge_agreement.py --tower-tops     # the knife edge of tall towers' top blocks
+    ... --sim-time-step 5e-4                              # any of them with another simulation time step
 
 Two sources of structures, from the default library, about half of each perturbed (1-3 blocks shifted
 horizontally by 2 mm to 2 cm) so that many sit near a knife edge:
@@ -32,9 +34,10 @@ from stackitup_drake.errors import StructureError
 from stackitup_drake.io import write_json_atomic
 from stackitup_drake.stability.geometry import validate_structure
 from stackitup_drake.stability.lp import KNIFE_EDGE_BASE, KNIFE_EDGE_PDELTA, lp_stability
-from stackitup_drake.stability.sim import simulate
+from stackitup_drake.stability.sim import SimSettings, simulate
 
 LIBRARY = BlockLibrary.default()
+SIM = SimSettings()  # --sim-time-step replaces it (in every worker: the pools fork after main sets it)
 Source = Callable[[np.random.Generator], tuple[str, Structure]]
 
 
@@ -234,7 +237,7 @@ def knife_edge(stands: Callable[[float], bool], resolution: float = 1e-4) -> flo
 
 
 def _knife_row(case: tuple[str, str, int, int]) -> tuple[float, float]:
-    sim = knife_edge(lambda d: simulate(offset_stack(*case, d), LIBRARY).stable)
+    sim = knife_edge(lambda d: simulate(offset_stack(*case, d), LIBRARY, SIM).stable)
     lp = knife_edge(lambda d: lp_stability(offset_stack(*case, d), LIBRARY).stable, resolution=1e-5)
     return sim, lp
 
@@ -261,6 +264,58 @@ def run_knife_edge(workers: int) -> None:
     print(f"least-squares fit: KNIFE_EDGE_BASE = {base / 1000:.3g}, KNIFE_EDGE_PDELTA = {pdelta:.3g}")
 
 
+# ---------------------------------------------------------------- tower tops
+
+# (blocks from the table up, axis of the top block's offset): a straight tower whose top block is moved
+# towards its support's edge. The LP's knife edge there is that of a short stack; the simulator's grows
+# with the stack of short blocks below (at 1 ms steps; see the README).
+TOWER_TOP_CASES = [
+    (["cube_s"] * 2, 0),
+    (["cube_s"] * 4, 0),
+    (["cube_s"] * 8, 0),
+    (["cube_s"] * 12, 0),
+    (["cube_s"] * 16, 0),
+    (["column"] * 2 + ["cube_s"], 0),
+    (["column"] * 4 + ["cube_s"], 0),
+    (["column", "cube_s"] * 4 + ["cube_s"], 0),
+    (["tall"] * 3 + ["cube_s"], 0),
+    (["cube_l"] * 6 + ["cube_s"], 0),
+    (["cube_l"] * 9 + ["cube_s"], 0),
+    (["bar"] * 8 + ["cube_s"], 1),
+    (["cube_s"] * 12 + ["cube_l"], 0),
+]
+
+
+def tower_top(types: list[str], axis: int, inside: float) -> Structure:
+    """A straight tower of ``types``, its top block's centre ``inside`` m in from its support's edge."""
+    blocks, z = [], 0.0
+    for i, t in enumerate(types):
+        size = np.array(LIBRARY[t].size)
+        position = np.array([0.0, 0.0, z + size[2] / 2])
+        if i == len(types) - 1:
+            position[axis] = LIBRARY[types[-2]].size[axis] / 2 - inside
+        blocks.append(Block(i, t, size, position))
+        z += size[2]
+    return Structure(blocks)
+
+
+def _tower_top_row(case: tuple[list[str], int]) -> tuple[float, float]:
+    sim = knife_edge(lambda d: simulate(tower_top(*case, d), LIBRARY, SIM).stable)
+    lp = knife_edge(lambda d: lp_stability(tower_top(*case, d), LIBRARY).stable, resolution=1e-5)
+    return sim, lp
+
+
+def run_tower_tops(workers: int) -> None:
+    with multiprocessing.Pool(workers) as pool:
+        rows = list(tqdm(pool.imap(_tower_top_row, TOWER_TOP_CASES), total=len(TOWER_TOP_CASES), desc="tower tops"))
+    print(f"knife edge of a tower's top block, mm inside its support's edge (sim step {SIM.time_step * 1000:g} ms)")
+    print(f"{'tower (table up)':34s} {'height cm':>9s} {'sim mm':>7s} {'LP mm':>7s}")
+    for (types, axis), (sim, lp) in zip(TOWER_TOP_CASES, rows):
+        height = 100 * sum(LIBRARY[t].size[2] for t in types[:-1])
+        name = f"{len(types) - 1} x {'/'.join(dict.fromkeys(types[:-1]))} + {types[-1]}, {'xy'[axis]}"
+        print(f"{name:34s} {height:9.0f} {1000 * sim:7.2f} {1000 * lp:7.2f}")
+
+
 # ---------------------------------------------------------------- agreement
 
 
@@ -278,7 +333,7 @@ def judge(task: tuple[int, int, Source]) -> Verdicts:
     seed, index, source = task
     family, structure = source(np.random.default_rng([seed, index]))
     lp = lp_stability(structure, LIBRARY)
-    sim = simulate(structure, LIBRARY)
+    sim = simulate(structure, LIBRARY, SIM)
     return Verdicts(index, family, structure, frozenset(lp.falling), frozenset(sim.falling), sim.cpu_seconds)
 
 
@@ -340,7 +395,7 @@ def run_agreement(n: int, seed: int, workers: int, source: Source = random_struc
     if verdicts and Path(verdicts).exists():
         for line in Path(verdicts).read_text().splitlines():
             v = json.loads(line)
-            if v["seed"] == seed and v["index"] < n:
+            if v["seed"] == seed and v["index"] < n and v.get("time_step", 1e-3) == SIM.time_step:
                 structure = Structure.from_dict(v["structure"])
                 lp_falling = frozenset(lp_stability(structure, LIBRARY).falling)
                 results.append(Verdicts(v["index"], v["family"], structure, lp_falling, frozenset(v["sim_falling"]),
@@ -354,7 +409,8 @@ def run_agreement(n: int, seed: int, workers: int, source: Source = random_struc
                 results.append(r)
                 if out:
                     out.write(json.dumps({"seed": seed, "index": r.index, "family": r.family,
-                                          "lp_falling": sorted(r.lp_falling), "sim_falling": sorted(r.sim_falling),
+                                          "time_step": SIM.time_step, "lp_falling": sorted(r.lp_falling),
+                                          "sim_falling": sorted(r.sim_falling),
                                           "structure": r.structure.to_dict()}) + "\n")
                     out.flush()
     finally:
@@ -382,6 +438,7 @@ def run_agreement(n: int, seed: int, workers: int, source: Source = random_struc
 
 
 def main() -> None:
+    global SIM
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--n", type=int, default=500, help="number of random structures")
     parser.add_argument("--seed", type=int, default=0)
@@ -390,9 +447,15 @@ def main() -> None:
     parser.add_argument("--verdicts", help="append every structure and both judges' verdicts to this JSON-lines file")
     parser.add_argument("--source", choices=sorted(SOURCES), default="mixed", help="where structures come from")
     parser.add_argument("--knife-edge", action="store_true", help="measure the knife edge of both judges")
+    parser.add_argument("--tower-tops", action="store_true", help="measure the knife edge of tall towers' top blocks")
+    parser.add_argument("--sim-time-step", type=float, default=SIM.time_step,
+                        help=f"the simulation judge's time step in s (default {SIM.time_step:g})")
     args = parser.parse_args()
+    SIM = SimSettings(time_step=args.sim_time_step)
     if args.knife_edge:
         run_knife_edge(args.workers)
+    elif args.tower_tops:
+        run_tower_tops(args.workers)
     else:
         run_agreement(args.n, args.seed, args.workers, SOURCES[args.source], dump=args.dump, verdicts=args.verdicts)
 
