@@ -18,6 +18,11 @@ until nothing more moves: a block that loses its support falls with it.
 Two corrections make the rigid model agree with the simulator's compliant blocks: support rectangles
 shrink by a knife-edge margin that grows with the load on the edge as the block tips over it, and
 towers that pass the LP are checked for swaying over as a whole (``sway``).
+
+Two shortcuts leave every verdict as the plain loop gives it (tests/test_stability.py compares them):
+towers, blocks on one support carrying only such blocks, are judged in closed form and enter the LP as
+point loads (``condense``); and groups of blocks resting on each other that an LP round showed standing
+are not judged again until one of their blocks falls.
 """
 
 from __future__ import annotations
@@ -170,7 +175,7 @@ def _own_loads(weight: np.ndarray) -> np.ndarray:
 def condense(
     shrunk: Contacts, centre: np.ndarray, weight: np.ndarray, carried: np.ndarray, load_centre: np.ndarray,
     tower: np.ndarray,
-) -> tuple[Contacts, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[Contacts, np.ndarray, np.ndarray]:
     """The mechanism LP's input with the (standing) towers taken out: each tower's load becomes a point
     load at its centre of mass on the block it stands on. Returns the remaining contacts, the block
     centres, and each block's load as vertical force and tipping moments, (N, 3), in the LP's scale."""
