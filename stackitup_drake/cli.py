@@ -318,7 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--relations", nargs="+", metavar="RELATION", help="only these relations (default: all)")
     p.add_argument("--steps", type=int,
-                   help="optimiser steps per model (default: 12000 for MLPs, 9000 for transformers, as shipped)")
+                   help="optimiser steps per model (default, as shipped: 12000 for MLPs, 9000 for transformers, "
+                        "24000 for supported-by-partially)")
     p.add_argument("--jobs", type=int, default=1, help="models trained at once, one process and thread each")
     p.add_argument("--batch-size", type=int, default=256)
     p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")

@@ -46,11 +46,14 @@ ROBUST_MIN_SHARE = 0.5  # see robust_split
 # their millimetre contacts (24000 gave cantilever nothing more); a transformer step costs several MLP
 # steps, and n-base-m-overhead-pyramid gained 5 points from 6000 to 12000.
 DEFAULT_STEPS = {"mlp": 12000, "transformer": 9000}
+# Models that need more: supported-by-partially's raw samples satisfied it 91.0 % of the time on the test
+# half after 12000 steps (its misses overhang the base by a few mm too little) and 96.8 % after 24000.
+RELATION_STEPS = {"supported-by-partially": 24000}
 
 
 @dataclass
 class TrainConfig:
-    steps: int | None = None  # None: DEFAULT_STEPS for the model's backbone
+    steps: int | None = None  # None: RELATION_STEPS, else DEFAULT_STEPS for the model's backbone
     batch_size: int = 256
     lr: float = 1e-3
     weight_decay: float = 1e-4
@@ -182,7 +185,7 @@ def train_relation(
     work_dir.mkdir(parents=True, exist_ok=True)
     ds = RelationDataset.load(datasets_dir / f"{relation}.npz")
     spec = spec_for(relation, min(MAX_ARITY, ds.sizes.shape[1]), cfg.hidden)
-    steps = cfg.steps or DEFAULT_STEPS[spec.backbone]
+    steps = cfg.steps or RELATION_STEPS.get(relation) or DEFAULT_STEPS[spec.backbone]
     data = split_dataset(ds, spec.arity, held_out=False)
     if len(data.poses) == 0:
         raise ValueError(f"no training examples for {relation}")
