@@ -236,15 +236,25 @@ def knife_edge(stands: Callable[[float], bool], resolution: float = 1e-4) -> flo
     return (lo + hi) / 2
 
 
-def _knife_row(case: tuple[str, str, int, int]) -> tuple[float, float]:
-    sim = knife_edge(lambda d: simulate(offset_stack(*case, d), LIBRARY, SIM).stable)
-    lp = knife_edge(lambda d: lp_stability(offset_stack(*case, d), LIBRARY).stable, resolution=1e-5)
+def both_knife_edges(structure_at: Callable[[float], Structure]) -> tuple[float, float]:
+    """The knife edge (m) of the simulator and of the LP for the structures ``structure_at(distance)``."""
+    sim = knife_edge(lambda d: simulate(structure_at(d), LIBRARY, SIM).stable)
+    lp = knife_edge(lambda d: lp_stability(structure_at(d), LIBRARY).stable, resolution=1e-5)
     return sim, lp
 
 
-def run_knife_edge(workers: int) -> None:
+def _knife_row(case: tuple[str, str, int, int]) -> tuple[float, float]:
+    return both_knife_edges(lambda d: offset_stack(*case, d))
+
+
+def measure_cases(row: Callable, cases: list, workers: int, desc: str) -> list[tuple[float, float]]:
+    """``row`` of every case, in ``workers`` processes, with a progress bar."""
     with multiprocessing.Pool(workers) as pool:
-        rows = list(tqdm(pool.imap(_knife_row, KNIFE_CASES), total=len(KNIFE_CASES), desc="knife edges"))
+        return list(tqdm(pool.imap(row, cases), total=len(cases), desc=desc))
+
+
+def run_knife_edge(workers: int) -> None:
+    rows = measure_cases(_knife_row, KNIFE_CASES, workers, "knife edges")
     sim, lp = (np.array(v) * 1000 for v in zip(*rows))
     print(f"{'stack':30s} {'sim mm':>7s} {'LP mm':>7s}")
     for case, s, p in zip(KNIFE_CASES, sim, lp):
@@ -300,14 +310,11 @@ def tower_top(types: list[str], axis: int, inside: float) -> Structure:
 
 
 def _tower_top_row(case: tuple[list[str], int]) -> tuple[float, float]:
-    sim = knife_edge(lambda d: simulate(tower_top(*case, d), LIBRARY, SIM).stable)
-    lp = knife_edge(lambda d: lp_stability(tower_top(*case, d), LIBRARY).stable, resolution=1e-5)
-    return sim, lp
+    return both_knife_edges(lambda d: tower_top(*case, d))
 
 
 def run_tower_tops(workers: int) -> None:
-    with multiprocessing.Pool(workers) as pool:
-        rows = list(tqdm(pool.imap(_tower_top_row, TOWER_TOP_CASES), total=len(TOWER_TOP_CASES), desc="tower tops"))
+    rows = measure_cases(_tower_top_row, TOWER_TOP_CASES, workers, "tower tops")
     print(f"knife edge of a tower's top block, mm inside its support's edge (sim step {SIM.time_step * 1000:g} ms)")
     print(f"{'tower (table up)':34s} {'height cm':>9s} {'sim mm':>7s} {'LP mm':>7s}")
     for (types, axis), (sim, lp) in zip(TOWER_TOP_CASES, rows):

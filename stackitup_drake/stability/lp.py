@@ -106,8 +106,8 @@ def lp_stability(
         if tipping_towers(shrunk, load_centre, tower):  # the full LP decides which of them fall
             moving = mechanism(shrunk, centre, _own_loads(weight), judged)
         else:
-            moving = mechanism(*condense(shrunk, centre, weight, carried / mass.mean(), load_centre, tower),
-                               judged & ~tower)
+            rest, load = condense(shrunk, centre, weight, carried / mass.mean(), load_centre, tower)
+            moving = mechanism(rest, centre, load, judged & ~tower)
         # The mechanism LP is separable over groups of blocks resting on each other: a group with no
         # moving block stands, and stays proven until a block of it falls.
         group = groups(live, n)
@@ -175,10 +175,10 @@ def _own_loads(weight: np.ndarray) -> np.ndarray:
 def condense(
     shrunk: Contacts, centre: np.ndarray, weight: np.ndarray, carried: np.ndarray, load_centre: np.ndarray,
     tower: np.ndarray,
-) -> tuple[Contacts, np.ndarray, np.ndarray]:
+) -> tuple[Contacts, np.ndarray]:
     """The mechanism LP's input with the (standing) towers taken out: each tower's load becomes a point
-    load at its centre of mass on the block it stands on. Returns the remaining contacts, the block
-    centres, and each block's load as vertical force and tipping moments, (N, 3), in the LP's scale."""
+    load at its centre of mass on the block it stands on. Returns the remaining contacts and each block's
+    load as vertical force and tipping moments about its ``centre``, (N, 3), in the LP's scale."""
     load = np.zeros((len(centre), 3))
     load[:, 0] = weight
     foot = tower[shrunk.upper] & ~tower[np.maximum(shrunk.lower, 0)] & (shrunk.lower != TABLE)
@@ -187,7 +187,7 @@ def condense(
     np.add.at(load, on, np.stack([w, w * arm[:, 1], -w * arm[:, 0]], axis=1))
     keep = ~tower[shrunk.upper]
     rest = Contacts(shrunk.upper[keep], shrunk.lower[keep], shrunk.lo[keep], shrunk.hi[keep])
-    return rest, centre, load
+    return rest, load
 
 
 def knife_edge_margins(
