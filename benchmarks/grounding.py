@@ -24,6 +24,7 @@ import torch
 from tqdm import tqdm
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.cli import DEFAULT_SAMPLING_THREADS
 from stackitup_drake.diffusion.refine import refine
 from stackitup_drake.diffusion.sampler import RelationModels, sample_poses
 from stackitup_drake.grounding.ground import _instances, ground_graph, relation_satisfaction
@@ -86,7 +87,7 @@ def quality(args, library, models) -> None:
 
 def timing(args, library, models) -> None:
     print(f"\ngrounding time (ground_graph, K = {args.candidates}, {args.levels} levels x {args.langevin_steps} "
-          "Langevin steps, refinement and judging included)")
+          f"Langevin steps, refinement and judging included, {torch.get_num_threads()} torch threads)")
     for n in (5, 10, 20, 40):
         gen = StructureGenerator(library, GeneratorConfig(min_blocks=n, max_blocks=n))
         times, sizes, error = [], [], None
@@ -119,10 +120,12 @@ def main() -> None:
     ap.add_argument("--langevin-steps", type=int, default=3)
     ap.add_argument("--timing-graphs", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=DEFAULT_SAMPLING_THREADS,
+                    help="torch threads (default: as `stackitup ground`)")
     ap.add_argument("--timing-only", action="store_true")
     ap.add_argument("--weights", help="trained models folder (default: the package's)")
     args = ap.parse_args()
-    torch.set_num_threads(1)  # many small batches: one thread is fastest
+    torch.set_num_threads(args.threads)
     library = BlockLibrary.default()
     models = RelationModels(args.weights)
     if not args.timing_only:

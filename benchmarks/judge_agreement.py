@@ -417,7 +417,7 @@ def run_agreement(n: int, seed: int, workers: int, source: Source = random_struc
                 if out:
                     out.write(json.dumps({"seed": seed, "index": r.index, "family": r.family,
                                           "time_step": SIM.time_step, "lp_falling": sorted(r.lp_falling),
-                                          "sim_falling": sorted(r.sim_falling),
+                                          "sim_falling": sorted(r.sim_falling), "sim_cpu": round(r.sim_cpu, 3),
                                           "structure": r.structure.to_dict()}) + "\n")
                     out.flush()
     finally:

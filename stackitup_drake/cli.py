@@ -357,6 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--candidates", type=int, default=16, help="candidate structures sampled at once (K)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
+    _add_threads(p)
     p.set_defaults(func=_cmd_ground)
 
     p = sub.add_parser(
@@ -377,6 +378,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the ablation: re-ground only, never add hidden blocks")
     p.add_argument("--no-replay", action="store_true", help="skip the Meshcat HTML replay (faster)")
     p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
+    _add_threads(p)
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser(
@@ -431,6 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", type=Path, help="station scenario YAML (default: models/fr3/build_station.scenario.yaml)")
     p.add_argument("--robot-seed", type=int, default=0, help="seed of the IK random restarts")
     p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
+    _add_threads(p)
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser(
@@ -445,17 +448,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-# Sampling runs many small batches: one torch thread is as fast on an idle machine and far faster on a busy
-# one (two threads spin against other work). Training keeps torch's default.
-_ONE_TORCH_THREAD = {"ground", "build", "evaluate", "simulate"}
+# Sampling runs many small batches. Two torch threads ground a 10-block graph about 1.3x faster than one on
+# an idle machine and far slower on a busy one (the threads spin against other work), so the grounding
+# commands take --threads (default 2) and the evaluation, which is timed against the paper, one. Training
+# keeps torch's default. A seed gives the same output for the same thread count.
+_ONE_TORCH_THREAD = {"evaluate"}
+DEFAULT_SAMPLING_THREADS = 2
+
+
+def _add_threads(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--threads", type=int, default=DEFAULT_SAMPLING_THREADS,
+                   help=f"torch threads for the diffusion sampling (default {DEFAULT_SAMPLING_THREADS}; the same "
+                        "seed and thread count give the same output)")
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.command in _ONE_TORCH_THREAD and "OMP_NUM_THREADS" not in os.environ:
+    threads = getattr(args, "threads", 1 if args.command in _ONE_TORCH_THREAD else None)
+    if threads is not None and "OMP_NUM_THREADS" not in os.environ:
         import torch
 
-        torch.set_num_threads(1)
+        if threads < 1:
+            print(f"stackitup {args.command}: error: --threads must be at least 1, not {threads}", file=sys.stderr)
+            return EXIT_USER_ERROR
+        torch.set_num_threads(min(threads, os.cpu_count() or 1))
     try:
         return args.func(args)
     except StackitupError as exc:

@@ -24,6 +24,7 @@ from stackitup_drake.stability.geometry import (
     upward_closure,
 )
 from stackitup_drake.stability.metrics import stability_score
+from stackitup_drake.stability.sim import DEFAULT_SETTINGS, SimSettings
 from stackitup_drake.synth.generator import StructureGenerator
 
 LIB = BlockLibrary.default()
@@ -115,6 +116,19 @@ def test_sim_hand_made(name: str) -> None:
     still = [i for i, b in enumerate(structure.blocks) if b.id not in falling]
     assert (result.displacement[still] < 0.002).all() and (result.rotation[still] < 0.02).all()
     assert result.cpu_seconds < 2.0 * len(structure)
+
+
+@pytest.mark.parametrize("name", ["straight column", "overhang, 0.5 mm inside: the knife edge",
+                                  "knocked off by a falling neighbour"])
+def test_sim_early_stop_keeps_the_verdict(name: str) -> None:
+    # Once every block has been at rest for settle_window, the simulation stops: same verdict, same poses.
+    structure, falling = CASES[name]
+    full = simulate(structure, LIB, SimSettings(early_stop=False))
+    early = simulate(structure, LIB)
+    assert full.simulated_seconds == pytest.approx(DEFAULT_SETTINGS.duration)
+    assert early.simulated_seconds < full.simulated_seconds
+    assert early.falling == full.falling == falling
+    assert np.abs(early.displacement - full.displacement).max() < 2 * DEFAULT_SETTINGS.settle_move
 
 
 def test_sim_lintel_tips_over_its_outer_pillar() -> None:

@@ -347,6 +347,8 @@ def _dual_rows(
 
 
 _SOLVERS = threading.local()
+_ROWWISE = int(highspy.MatrixFormat.kRowwise)
+_MINIMIZE = int(highspy.ObjSense.kMinimize)
 
 
 def _solver() -> highspy._core._Highs:
@@ -370,21 +372,13 @@ def _solve(
 ) -> tuple[np.ndarray, float]:
     """min cost'y s.t. rows(y) >= 0, lower <= y <= upper, with HiGHS; returns (y, optimum)."""
     h = _solver()
-    lp = highspy.HighsLp()
-    lp.num_col_ = len(cost)
-    lp.num_row_ = len(start) - 1
-    lp.col_cost_ = cost
-    lp.col_lower_ = lower
-    lp.col_upper_ = upper
-    lp.row_lower_ = np.zeros(lp.num_row_)
-    lp.row_upper_ = np.full(lp.num_row_, highspy.kHighsInf)
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
-    lp.a_matrix_.num_col_ = lp.num_col_
-    lp.a_matrix_.num_row_ = lp.num_row_
-    lp.a_matrix_.start_ = start
-    lp.a_matrix_.index_ = index
-    lp.a_matrix_.value_ = value
-    h.passModel(lp)
+    rows = len(start) - 1
+    # The array form of passModel: building a HighsLp attribute by attribute costs more than the copy.
+    passed = h.passModel(len(cost), rows, len(index), _ROWWISE, _MINIMIZE, 0.0, cost, lower, upper,
+                         np.zeros(rows), np.full(rows, highspy.kHighsInf), start.astype(np.int32),
+                         index.astype(np.int32), value, np.zeros(len(cost), dtype=np.int32))  # all continuous
+    if passed != highspy.HighsStatus.kOk:  # run() would solve the previous model again
+        raise RuntimeError(f"HiGHS rejected the mechanism LP: {passed}")
     h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         raise RuntimeError(f"HiGHS could not solve the mechanism LP: {h.modelStatusToString(h.getModelStatus())}")

@@ -12,7 +12,7 @@ spheres on every block's 8 corners) was rejected: when neither block's corner li
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -71,10 +71,21 @@ class SimSettings:
     side_clearance: float = 1e-4
     move_tol: float = 0.01  # metres
     turn_tol: float = 0.1  # radians
+    # Early stop: once every block, fallen or standing, has stayed within settle_move and settle_turn of
+    # its pose for settle_window seconds (checked every check_interval from settle_after on), nothing
+    # will move again and the verdict is read there. A block that tips over starts moving within tenths of
+    # a second, and a falling neighbour is still moving when it knocks a block over.
+    early_stop: bool = True
+    settle_after: float = 0.6  # s
+    settle_window: float = 0.3  # s
+    settle_move: float = 2e-4  # m
+    settle_turn: float = 5e-3  # rad
+    check_interval: float = 0.05  # s
     density: float = DEFAULT_DENSITY  # kg/m^3 for blocks whose type is not in the library
 
 
 DEFAULT_SETTINGS = SimSettings()
+_RETRIES = 2  # a simulation that blows up runs again with half the step, at most this often
 
 
 @dataclass(frozen=True)
@@ -87,6 +98,7 @@ class SimResult:
     displacement: np.ndarray = field(repr=False)  # metres
     rotation: np.ndarray = field(repr=False)  # radians
     cpu_seconds: float = 0.0
+    simulated_seconds: float = 0.0  # settings.duration, or less where the blocks came to rest earlier
 
 
 @dataclass
@@ -205,21 +217,28 @@ def simulate(
         validate_structure(structure)
     if not structure.blocks:
         return SimResult(True, 1.0, [], np.zeros(0), np.zeros(0), 0.0)
-    meshcat = Meshcat() if html is not None else None
-    scene = build_scene(structure, library, settings, meshcat)
-    simulator = Simulator(scene.diagram)
-    if meshcat is not None:
-        meshcat.StartRecording(set_visualizations_while_recording=False)
-    simulator.AdvanceTo(settings.duration)
+    for retry in range(_RETRIES + 1):
+        meshcat = Meshcat() if html is not None else None
+        scene = build_scene(structure, library, settings, meshcat)
+        simulator = Simulator(scene.diagram)
+        if meshcat is not None:
+            meshcat.StartRecording(set_visualizations_while_recording=False)
+        try:
+            position, orientation = _settle(simulator, scene, settings)
+            break
+        except RuntimeError as exc:
+            # Rarely, a contact solve blows up ("SceneGraph encountered a non-finite value"); a smaller step
+            # gets through it.
+            if "non-finite" not in str(exc) or retry == _RETRIES:
+                raise
+            settings = replace(settings, time_step=settings.time_step / 2)
     if meshcat is not None:
         meshcat.StopRecording()
         meshcat.PublishRecording()
         Path(html).write_text(meshcat.StaticHtml(), encoding="utf-8")
-    context = scene.plant.GetMyContextFromRoot(simulator.get_context())
-    poses = [scene.plant.EvalBodyPoseInWorld(context, body) for body in scene.bodies]
     start_positions = rest_positions(structure)
-    displacement = np.linalg.norm(np.array([X.translation() for X in poses]) - start_positions, axis=1)
-    rotation = np.array([X.rotation().ToAngleAxis().angle() for X in poses])
+    displacement = np.linalg.norm(position - start_positions, axis=1)
+    rotation = _angles(np.broadcast_to(np.eye(3), orientation.shape), orientation)
     moved = (displacement >= settings.move_tol) | (rotation >= settings.turn_tol)
     return SimResult(
         stable=not moved.any(),
@@ -228,4 +247,38 @@ def simulate(
         displacement=displacement,
         rotation=rotation,
         cpu_seconds=time.process_time() - start,
+        simulated_seconds=simulator.get_context().get_time(),
     )
+
+
+def _settle(simulator: Simulator, scene: BlockScene, settings: SimSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Advance to ``settings.duration``, or stop once the blocks are at rest (see SimSettings.early_stop);
+    the blocks' final positions (N, 3) and rotation matrices (N, 3, 3)."""
+    context = scene.plant.GetMyContextFromRoot(simulator.get_context())
+
+    def poses() -> tuple[np.ndarray, np.ndarray]:
+        X = [scene.plant.EvalBodyPoseInWorld(context, body) for body in scene.bodies]
+        return np.array([x.translation() for x in X]), np.array([x.rotation().matrix() for x in X])
+
+    if not settings.early_stop:
+        simulator.AdvanceTo(settings.duration)
+        return poses()
+    history: list[tuple[float, np.ndarray, np.ndarray]] = []  # poses over the last settle_window seconds
+    checks = int(np.ceil(settings.duration / settings.check_interval - 1e-9))
+    for k in range(1, checks + 1):
+        t = min(settings.duration, k * settings.check_interval)
+        simulator.AdvanceTo(t)
+        position, rotation = poses()
+        history = [h for h in history if h[0] >= t - settings.settle_window - 1e-9] + [(t, position, rotation)]
+        if t >= settings.settle_after and history[0][0] <= t - settings.settle_window + 1e-9:
+            moved = max(np.linalg.norm(p - position, axis=1).max() for _, p, _ in history)
+            turned = max(_angles(r, rotation).max() for _, _, r in history)
+            if moved < settings.settle_move and turned < settings.settle_turn:
+                break
+    return position, rotation
+
+
+def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) angles (rad) of the rotations between the rotation matrices a[i] and b[i]."""
+    cos = (np.einsum("nij,nij->n", a, b) - 1) / 2  # trace(a' b) = 1 + 2 cos(angle)
+    return np.arccos(np.clip(cos, -1.0, 1.0))
