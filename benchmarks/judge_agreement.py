@@ -3,6 +3,7 @@
     python benchmarks/judge_agreement.py --n 500 --seed 0 --workers 2 [--source patterns] [--verdicts FILE]
     python benchmarks/judge_agreement.py --knife-edge     # the measurement behind lp.py's knife-edge model
     python benchmarks/judge_agreement.py --tower-tops     # the knife edge of tall towers' top blocks
+    python benchmarks/judge_agreement.py --lp-timings     # only the LP's timings (also printed after the table)
     ... --sim-time-step 5e-4                              # any of them with another simulation time step
 
 Two sources of structures, from the default library, about half of each perturbed (1-3 blocks shifted
@@ -370,12 +371,13 @@ def agreement_table(results: list[Verdicts]) -> str:
 def lp_timings(seed: int, sizes: tuple[int, ...] = (5, 10, 30, 100), count: int = 20, repeats: int = 5) -> str:
     """Median and 90th-percentile LP wall time over ``count`` random structures of exactly each size
     (towers only up to TALLEST blocks, so the larger sizes are walls and bridges), and the medians over
-    the structures that stand and those that do not (the latter take two or more LP rounds)."""
+    the structures that stand and those that do not (the latter take two or more LP rounds); the last
+    column times the LP as the search loops call it, on structures they built (``validate=False``)."""
     rng = np.random.default_rng(seed)
     lines = [f"{'blocks':>6s} {'median ms':>9s} {'p90 ms':>7s} {'unstable':>8s} {'stable: median':>14s} "
-             f"{'unstable: median':>16s}"]
+             f"{'unstable: median':>16s} {'unvalidated: median':>19s}"]
     for n in sizes:
-        times, stands = [], []
+        times, stands, unvalidated = [], [], []
         families = ["tower", "wall", "bridge"] if n <= TALLEST else ["wall", "bridge"]
         for _ in range(count):
             structure = FAMILIES[rng.choice(families)](rng, n)
@@ -385,10 +387,13 @@ def lp_timings(seed: int, sizes: tuple[int, ...] = (5, 10, 30, 100), count: int 
                 lp_stability(structure, LIBRARY)
                 times.append(time.perf_counter() - start)
                 stands.append(stable)
+                start = time.perf_counter()
+                lp_stability(structure, LIBRARY, validate=False)
+                unvalidated.append(time.perf_counter() - start)
         ms, stands = 1000 * np.array(times), np.array(stands)
         by = [f"{np.median(ms[stands == s]):.2f}" if (stands == s).any() else "-" for s in (True, False)]
         lines.append(f"{n:6d} {np.median(ms):9.2f} {np.percentile(ms, 90):7.2f} {(~stands).sum() // repeats:5d}/{count}"
-                     f" {by[0]:>14s} {by[1]:>16s}")
+                     f" {by[0]:>14s} {by[1]:>16s} {1000 * np.median(unvalidated):19.2f}")
     return "\n".join(lines)
 
 
@@ -455,11 +460,14 @@ def main() -> None:
     parser.add_argument("--source", choices=sorted(SOURCES), default="mixed", help="where structures come from")
     parser.add_argument("--knife-edge", action="store_true", help="measure the knife edge of both judges")
     parser.add_argument("--tower-tops", action="store_true", help="measure the knife edge of tall towers' top blocks")
+    parser.add_argument("--lp-timings", action="store_true", help="only the LP timings (no simulation)")
     parser.add_argument("--sim-time-step", type=float, default=SIM.time_step,
                         help=f"the simulation judge's time step in s (default {SIM.time_step:g})")
     args = parser.parse_args()
     SIM = SimSettings(time_step=args.sim_time_step)
-    if args.knife_edge:
+    if args.lp_timings:
+        print(lp_timings(args.seed))
+    elif args.knife_edge:
         run_knife_edge(args.workers)
     elif args.tower_tops:
         run_tower_tops(args.workers)

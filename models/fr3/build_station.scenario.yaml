@@ -6,7 +6,7 @@
 # the robot's sides and behind it.
 
 plant_config:
-  time_step: 0.001                            # the stability judge's step: stacks of 1e8 Pa blocks hold at 1 ms
+  time_step: 0.001                            # 1e8 Pa blocks hold at 1 ms (the judge's 0.5 ms: see station.py)
   discrete_contact_approximation: lagged      # SAP; also what makes the implicit PD controllers possible
   contact_model: hydroelastic_with_fallback   # boxes hydroelastic, the arm's capsules point contact
 

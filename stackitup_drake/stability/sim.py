@@ -1,6 +1,6 @@
 """The simulation judge, the final word on stability: the blocks stand under gravity in a Drake
-MultibodyPlant for ``duration`` seconds, and a block stays in place if its centre moved less than 1 cm and
-it turned less than 0.1 rad (5.7 degrees).
+MultibodyPlant for ``duration`` seconds (or until every block has been at rest for 0.3 s), and a block
+stays in place if its centre moved less than 1 cm and it turned less than 0.1 rad (5.7 degrees).
 
 Contact, as measured (see /work/shared/reference/stability.md and benchmarks/judge_agreement.py):
 box-box point contact collapses stacks, so blocks are compliant-hydroelastic boxes on a rigid-hydroelastic
@@ -57,10 +57,11 @@ _GREY = (0.6, 0.6, 0.6)
 class SimSettings:
     """Contact and verdict settings. The defaults were tuned against the LP judge (see lp.py)."""
 
-    time_step: float = 1e-3
+    # With 1e8 Pa (geometry.HYDROELASTIC_MODULUS) the step must be small: at 2 ms a 20-block column drifts
+    # 5 mm and tall towers fall; at 1 ms the top blocks of 30-50 cm stacks of short blocks still tip 2-5 mm
+    # inside the knife edge that 0.5 ms and the LP find (benchmarks/judge_agreement.py --tower-tops).
+    time_step: float = 5e-4
     duration: float = 2.0
-    # See geometry.HYDROELASTIC_MODULUS; with 1e8 Pa the step must be 1 ms (at 2 ms a 20-block column drifts
-    # 5 mm and tall towers fall).
     hydroelastic_modulus: float = HYDROELASTIC_MODULUS
     friction: float = 0.6  # wood on wood
     # Hunt-Crossley dissipation (s/m); damps the small bounces of blocks settling onto their supports.
