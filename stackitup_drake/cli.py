@@ -457,20 +457,31 @@ DEFAULT_SAMPLING_THREADS = 2
 
 
 def _add_threads(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--threads", type=int, default=DEFAULT_SAMPLING_THREADS,
-                   help=f"torch threads for the diffusion sampling (default {DEFAULT_SAMPLING_THREADS}; the same "
-                        "seed and thread count give the same output)")
+    p.add_argument("--threads", type=int,
+                   help=f"torch threads for the diffusion sampling (default {DEFAULT_SAMPLING_THREADS}, or "
+                        "OMP_NUM_THREADS where set; the same seed and thread count give the same output)")
+
+
+def _torch_threads(args: argparse.Namespace) -> int | None:
+    """The torch thread count this command asks for, or None to leave torch's (training, OMP_NUM_THREADS)."""
+    if getattr(args, "threads", None) is not None:
+        return args.threads
+    if "OMP_NUM_THREADS" in os.environ:
+        return None
+    if hasattr(args, "threads"):
+        return DEFAULT_SAMPLING_THREADS
+    return 1 if args.command in _ONE_TORCH_THREAD else None
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    threads = getattr(args, "threads", 1 if args.command in _ONE_TORCH_THREAD else None)
-    if threads is not None and "OMP_NUM_THREADS" not in os.environ:
-        import torch
-
+    threads = _torch_threads(args)
+    if threads is not None:
         if threads < 1:
             print(f"stackitup {args.command}: error: --threads must be at least 1, not {threads}", file=sys.stderr)
             return EXIT_USER_ERROR
+        import torch
+
         torch.set_num_threads(min(threads, os.cpu_count() or 1))
     try:
         return args.func(args)

@@ -90,3 +90,10 @@ def test_help_for_every_command():
 def test_calibrate_without_datasets_is_a_clear_error(tmp_path):
     proc = run("calibrate", "--datasets", str(tmp_path / "none"), "--relations", "left-of")
     assert proc.returncode == 2 and "stackitup generate" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_threads_must_be_positive(tmp_path):
+    proc = run("ground", tmp_path / "graph.json", "--threads", "0", "--out", tmp_path / "o")
+    assert proc.returncode == 2
+    assert "--threads must be at least 1" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "o").exists()
