@@ -5,7 +5,8 @@ Contact is the stability judge's (stability/sim.py: compliant-hydroelastic block
 "lagged" solver), so the finished structure stands as the judge says it would. The station steps at 1 ms
 (the scenario's plant_config), the judge at 0.5 ms: the judge's smaller step matters only for the top
 blocks of stacks taller than about 20 cm within 1-5 mm of their knife edge, and halves the robot
-simulation's speed. The finger pads get compliant-hydroelastic rubber: the block is held by friction over a contact patch.
+simulation's speed. The finger pads get compliant-hydroelastic rubber: the block is held by friction over
+a contact patch.
 
 The two fingers are coupled (a SAP coupler constraint, as the real hand's mimic joint). Control: every
 arm joint and finger is a PD-controlled actuator of the plant (Drake's implicit PD in the
