@@ -26,7 +26,7 @@ from tqdm import tqdm
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.cli import DEFAULT_SAMPLING_THREADS
 from stackitup_drake.diffusion.refine import refine
-from stackitup_drake.diffusion.sampler import RelationModels, sample_poses
+from stackitup_drake.diffusion.sampler import DEFAULT_LANGEVIN_STEPS, DEFAULT_LEVELS, RelationModels, sample_poses
 from stackitup_drake.grounding.ground import _instances, ground_graph, relation_satisfaction
 from stackitup_drake.relations.graph import graph_from_structure
 from stackitup_drake.stability.lp import lp_stability
@@ -116,8 +116,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=200)
     ap.add_argument("--candidates", type=int, default=16)
-    ap.add_argument("--levels", type=int, default=30)
-    ap.add_argument("--langevin-steps", type=int, default=3)
+    ap.add_argument("--levels", type=int, default=DEFAULT_LEVELS)
+    ap.add_argument("--langevin-steps", type=int, default=DEFAULT_LANGEVIN_STEPS)
     ap.add_argument("--timing-graphs", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=DEFAULT_SAMPLING_THREADS,

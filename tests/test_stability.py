@@ -186,8 +186,9 @@ def test_lp_slender_tower_sways_over() -> None:
 
 
 def _plain_lp_falling(structure: Structure) -> list[int]:
-    """The LP judge without its shortcuts (towers judged in closed form and taken out of the LP, groups
-    shown to stand not judged again): one mechanism LP over every standing block per round."""
+    """The LP judge without its shortcuts (closed-form equilibria, towers judged in closed form and taken
+    out of the LP, groups shown to stand not judged again): one mechanism LP over every standing block per
+    round."""
     lo, hi = structure.lo_hi()
     mass, n = block_masses(structure, LIB), len(structure)
     contacts, standing = support_contacts(lo, hi), np.ones(n, dtype=bool)
@@ -221,6 +222,32 @@ def test_lp_shortcuts_change_no_verdict() -> None:
             assert falling == _plain_lp_falling(candidate)
             unstable += bool(falling)
     assert unstable >= 10  # the shifted copies exercise the rounds after a collapse
+
+
+def test_closed_form_equilibrium_is_sound_and_finds_most_standing_structures() -> None:
+    """``balanced`` may only say a structure stands where the mechanism LP finds nothing moving; on the
+    generator's standing structures it should spare the LP most of the time."""
+    generator = StructureGenerator(LIB)
+    rng = np.random.default_rng(1)
+    certified = standing = 0
+    for seed in range(60):
+        structure = generator.generate(1000 + seed)
+        if seed % 2:  # shifted copies put some contacts near or past their edges
+            for b in rng.choice(structure.blocks, size=min(3, len(structure)), replace=False):
+                b.position[rng.integers(2)] += rng.choice([-1, 1]) * rng.uniform(0.002, 0.02)
+        lo, hi = structure.lo_hi()
+        mass, n = block_masses(structure, LIB), len(structure)
+        live = lp_module.between(support_contacts(lo, hi), np.ones(n, dtype=bool))
+        carried, load_centre = carried_loads(live, lo, hi, mass)
+        shrunk = lp_module.shrink(live, lp_module.knife_edge_margins(live, lo, hi, carried, load_centre,
+                                                                     HYDROELASTIC_MODULUS))
+        own = np.stack([mass / mass.mean(), np.zeros(n), np.zeros(n)], axis=1)
+        stands = not lp_module.mechanism(shrunk, (lo + hi) / 2, own, np.ones(n, dtype=bool)).any()
+        claimed = lp_module.balanced(shrunk, lo, hi, mass)
+        assert stands or not claimed, f"seed {seed}: a closed-form equilibrium for a structure that moves"
+        certified += claimed
+        standing += stands
+    assert standing >= 30 and certified >= 0.75 * standing
 
 
 def test_lp_empty_structure() -> None:

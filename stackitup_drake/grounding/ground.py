@@ -12,7 +12,13 @@ import numpy as np
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.diffusion.refine import SLACK_WEIGHT, refine
-from stackitup_drake.diffusion.sampler import Instance, RelationModels, sample_poses
+from stackitup_drake.diffusion.sampler import (
+    DEFAULT_LANGEVIN_STEPS,
+    DEFAULT_LEVELS,
+    Instance,
+    RelationModels,
+    sample_poses,
+)
 from stackitup_drake.errors import StackitupError
 from stackitup_drake.relations import TABLE, RelationGraph, RelationInstance, pattern_holds, relation_holds
 from stackitup_drake.stability.lp import lp_stability
@@ -103,8 +109,8 @@ def ground_graph(
     models: RelationModels | None = None,
     candidates: int = 16,
     seed: int = 0,
-    levels: int = 30,
-    langevin_steps: int = 3,
+    levels: int = DEFAULT_LEVELS,
+    langevin_steps: int = DEFAULT_LANGEVIN_STEPS,
     use_sketch: bool = True,
     faithful: bool = False,
     init_m: np.ndarray | None = None,

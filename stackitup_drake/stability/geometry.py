@@ -139,16 +139,17 @@ def carried_loads(
     on_block = contacts.lower != TABLE
     up, down, part = contacts.upper[on_block], contacts.lower[on_block], fraction[on_block]
     single = alone[on_block]
-    share = np.eye(n)  # I - P
-    np.add.at(share, (down, up), -part)
+    share = np.eye(n)  # I - P (one contact per pair of blocks, so plain assignment)
+    share[down, up] = -part
     alone_share = np.eye(n)  # I - P over single supports only: there the load passes at its own centre
-    np.add.at(alone_share, (down[single], up[single]), -part[single])
+    alone_share[down[single], up[single]] = -part[single]
     centre = (lo + hi) / 2
     carried = np.linalg.solve(share, np.stack([mass, mass * centre[:, 2]], axis=1))
     # Several supports: the share of the load, whatever its centre, presses at the rectangle's centre.
-    at_rectangles = np.zeros((n, 2))
     rect_centre = ((contacts.lo + contacts.hi) / 2)[on_block]
-    np.add.at(at_rectangles, down[~single], (part * carried[up, 0])[~single, None] * rect_centre[~single])
+    pressing = (part * carried[up, 0])[~single, None] * rect_centre[~single]
+    at_rectangles = np.stack([np.bincount(down[~single], weights=pressing[:, axis], minlength=n) for axis in (0, 1)],
+                             axis=1)
     moments_xy = np.linalg.solve(alone_share, mass[:, None] * centre[:, :2] + at_rectangles)
     load_centre = np.concatenate([moments_xy, carried[:, 1:]], axis=1) / carried[:, :1]
     return carried[contacts.upper, 0] * fraction, load_centre

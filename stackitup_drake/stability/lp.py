@@ -19,10 +19,12 @@ Two corrections make the rigid model agree with the simulator's compliant blocks
 shrink by a knife-edge margin that grows with the load on the edge as the block tips over it, and
 towers that pass the LP are checked for swaying over as a whole (``sway``).
 
-Two shortcuts leave every verdict as the plain loop gives it (tests/test_stability.py compares them):
-towers, blocks on one support carrying only such blocks, are judged in closed form and enter the LP as
-point loads (``condense``); and groups of blocks resting on each other that an LP round showed standing
-are not judged again until one of their blocks falls.
+Three shortcuts leave every verdict as the plain loop gives it (tests/test_stability.py compares them):
+a structure for which one load distribution can be written down that presses every contact inside its
+rectangle stands without an LP (``balanced``, a sufficient certificate: it finds 9 in 10 of the standing
+generator structures); towers, blocks on one support carrying only such blocks, are judged in closed form
+and enter the LP as point loads (``condense``); and groups of blocks resting on each other that an LP
+round showed standing are not judged again until one of their blocks falls.
 """
 
 from __future__ import annotations
@@ -63,6 +65,7 @@ _LENGTH_SCALE = 0.1
 _MOVING_TOL = 1e-7  # |y| above this (y is in [-1, 1]) is a moving block
 _WORK_TOL = 1e-9  # an optimum above -_WORK_TOL (weights are normalised to mean 1) means nothing moves
 _INSIDE_TOL = 1e-9  # m: a tower's load this close to its support rectangle is on it
+_BALANCE_TOL = 1e-12  # m: rounding in balanced()'s pressure points (a line contact's is exactly on it)
 
 
 @dataclass(frozen=True)
@@ -105,18 +108,18 @@ def lp_stability(
         judged = standing & ~proven
         if tipping_towers(shrunk, load_centre, tower):  # the full LP decides which of them fall
             moving = mechanism(shrunk, centre, _own_loads(weight), judged)
+        elif balanced(shrunk, lo, hi, mass):  # an equilibrium in closed form: nothing moves
+            moving = np.zeros(n, dtype=bool)
         else:
             rest, load = condense(shrunk, centre, weight, carried / mass.mean(), load_centre, tower)
             moving = mechanism(rest, centre, load, judged & ~tower)
-        # The mechanism LP is separable over groups of blocks resting on each other: a group with no
-        # moving block stands, and stays proven until a block of it falls.
-        group = groups(live, n)
-        proven = (proven | judged) & ~_same_group(group, moving)
         if not moving.any():
             moving = sway(live, lo, hi, carried, load_centre, modulus, reach, tower)
-            proven &= ~_same_group(group, moving)
         if not moving.any():
             break
+        # The mechanism LP is separable over groups of blocks resting on each other: a group with no
+        # moving block stands, and stays proven until a block of it falls.
+        proven = (proven | judged) & ~_same_group(groups(live, n), moving)
         standing &= ~moving
     ids = np.array(structure.ids)
     return LPResult(stable=bool(standing.all()), stability=float(standing.mean()), falling=ids[~standing].tolist())
@@ -151,6 +154,59 @@ def _same_group(group: np.ndarray, blocks: np.ndarray) -> np.ndarray:
     hit = np.zeros(len(group), dtype=bool)
     hit[group[blocks]] = True
     return hit[group]
+
+
+def balanced(shrunk: Contacts, lo: np.ndarray, hi: np.ndarray, mass: np.ndarray, rounds: int = 1) -> bool:
+    """Does a load distribution that we can write down keep every block in equilibrium with each contact's
+    resultant inside its (shrunk) rectangle? Then compression-only corner forces exist (the LP's primal is
+    feasible) and nothing moves; False says nothing, the LP must decide.
+
+    Each block passes its load W (own weight plus what presses on it) to its supports in shares, and
+    presses on support k at its rectangle's centre moved by one offset per block, the load centre minus
+    the share-weighted mean of its rectangle centres, which balances the block's moments. The shares
+    start from the contact areas; a round moves them (least squares, clipped at 0) so that the weighted
+    mean of the rectangle centres comes to the load centre and the offsets shrink (for two supports, the
+    lever rule). Given the shares, W and the load centres c are linear in the loads:
+    (I - P) W = m and (I - P) (W c) = m x + the offsets' moments, with P[lower, upper] = share."""
+    n, k = len(lo), len(shrunk)
+    up, down = shrunk.upper, shrunk.lower
+    on_block = np.flatnonzero(down != TABLE)
+    of_block = np.zeros((n, k))  # [b, k]: contact k is under block b
+    of_block[up, np.arange(k)] = 1.0
+    onto_block = np.zeros((n, k))  # [b, k]: contact k presses on block b
+    onto_block[down[on_block], on_block] = 1.0
+    supports = of_block.sum(axis=1)
+    area = np.prod(shrunk.hi - shrunk.lo, axis=1)
+    base = np.where(supports[up] == 1, 1.0, area / np.maximum(of_block @ area, 1e-300)[up])
+    rect = (shrunk.lo + shrunk.hi) / 2
+    own = mass[:, None] * (lo[:, :2] + hi[:, :2]) / 2
+    # The correction moves shares along the rectangles' spread about their plain mean, so that zero-area
+    # (line) contacts can take a share too.
+    even = 1.0 / supports[up]
+    spread = rect - (of_block @ (even[:, None] * rect))[up]
+    sxx, sxy, syy = (of_block @ (even[:, None] * spread[:, [0, 0, 1]] * spread[:, [0, 1, 1]])).T
+    ridge = 1e-9 * (sxx + syy) + 1e-18  # supports in a line leave one direction without spread
+    sxx, syy = sxx + ridge, syy + ridge
+    det = sxx * syy - sxy * sxy
+    base_centre = of_block @ (base[:, None] * rect)
+    share = base
+    for round_ in range(rounds + 1):
+        shares_centre = of_block @ (share[:, None] * rect)
+        i_minus_p = np.eye(n) - (onto_block * share) @ of_block.T
+        load = np.linalg.solve(i_minus_p, mass)
+        offset = rect - shares_centre[up]
+        moments = own + onto_block @ ((share * load[up])[:, None] * offset)
+        load_centre = np.linalg.solve(i_minus_p, moments) / np.maximum(load, 1e-300)[:, None]
+        pressure = offset + load_centre[up]
+        if ((pressure >= shrunk.lo - _BALANCE_TOL) & (pressure <= shrunk.hi + _BALANCE_TOL)).all():
+            return True
+        if round_ == rounds:
+            return False
+        gap = load_centre - base_centre
+        pull = np.stack([syy * gap[:, 0] - sxy * gap[:, 1], sxx * gap[:, 1] - sxy * gap[:, 0]], axis=1) / det[:, None]
+        share = np.maximum(base + even * (spread * pull[up]).sum(axis=1), 0.0)
+        share /= np.maximum(of_block @ share, 1e-300)[up]
+    return False
 
 
 def towers(contacts: Contacts, reach: np.ndarray, n: int) -> np.ndarray:
