@@ -372,15 +372,17 @@ def lp_timings(seed: int, sizes: tuple[int, ...] = (5, 10, 30, 100), count: int 
     """Median and 90th-percentile LP wall time over ``count`` random structures of exactly each size
     (towers only up to TALLEST blocks, so the larger sizes are walls and bridges), and the medians over
     the structures that stand and those that do not (the latter take two or more LP rounds); the last
-    column times the LP as the search loops call it, on structures they built (``validate=False``)."""
+    column times the LP as the search loops call it, on structures they built (``validate=False``).
+    A last row times the stability-pattern generator's structures of 28-30 blocks, half of them shifted as
+    in the agreement benchmark: the kind the grounding search judges."""
     rng = np.random.default_rng(seed)
-    lines = [f"{'blocks':>6s} {'median ms':>9s} {'p90 ms':>7s} {'unstable':>8s} {'stable: median':>14s} "
+    lines = [f"{'blocks':>10s} {'median ms':>9s} {'p90 ms':>7s} {'unstable':>8s} {'stable: median':>14s} "
              f"{'unstable: median':>16s} {'unvalidated: median':>19s}"]
-    for n in sizes:
+    rows = [(str(n), [_random_family(rng, n) for _ in range(count)]) for n in sizes]
+    rows.append(("28-30 pat.", _pattern_structures(rng, 28, 30, count)))
+    for label, structures in rows:
         times, stands, unvalidated = [], [], []
-        families = ["tower", "wall", "bridge"] if n <= TALLEST else ["wall", "bridge"]
-        for _ in range(count):
-            structure = FAMILIES[rng.choice(families)](rng, n)
+        for structure in structures:
             stable = lp_stability(structure, LIBRARY).stable
             for _ in range(repeats):
                 start = time.perf_counter()
@@ -392,9 +394,32 @@ def lp_timings(seed: int, sizes: tuple[int, ...] = (5, 10, 30, 100), count: int 
                 unvalidated.append(time.perf_counter() - start)
         ms, stands = 1000 * np.array(times), np.array(stands)
         by = [f"{np.median(ms[stands == s]):.2f}" if (stands == s).any() else "-" for s in (True, False)]
-        lines.append(f"{n:6d} {np.median(ms):9.2f} {np.percentile(ms, 90):7.2f} {(~stands).sum() // repeats:5d}/{count}"
-                     f" {by[0]:>14s} {by[1]:>16s} {1000 * np.median(unvalidated):19.2f}")
+        lines.append(f"{label:>10s} {np.median(ms):9.2f} {np.percentile(ms, 90):7.2f} "
+                     f"{(~stands).sum() // repeats:5d}/{len(structures)} {by[0]:>14s} {by[1]:>16s} "
+                     f"{1000 * np.median(unvalidated):19.2f}")
     return "\n".join(lines)
+
+
+def _random_family(rng: np.random.Generator, n: int) -> Structure:
+    families = ["tower", "wall", "bridge"] if n <= TALLEST else ["wall", "bridge"]
+    return FAMILIES[rng.choice(families)](rng, n)
+
+
+def _pattern_structures(rng: np.random.Generator, fewest: int, most: int, count: int) -> list[Structure]:
+    """``count`` generator structures of ``fewest`` to ``most`` blocks, every other one shifted (perturb)."""
+    from stackitup_drake.synth.generator import StructureGenerator
+
+    generator, structures = StructureGenerator(LIBRARY), []
+    while len(structures) < count:
+        try:
+            structure = generator.generate(int(rng.integers(2**31)), n_blocks=most)
+        except RuntimeError:
+            continue
+        if len(structure) < fewest:  # the size asked for is a target the generator often falls short of
+            continue
+        shaken = perturb(rng, structure) if len(structures) % 2 else structure
+        structures.append(shaken if shaken is not None else structure)
+    return structures
 
 
 def run_agreement(n: int, seed: int, workers: int, source: Source = random_structure, dump: str | None = None,
