@@ -250,6 +250,22 @@ def test_closed_form_equilibrium_is_sound_and_finds_most_standing_structures() -
     assert standing >= 30 and certified >= 0.75 * standing
 
 
+def test_closed_form_equilibrium_on_line_contacts() -> None:
+    """Supports shrunk to lines carry their share too: a lintel centred between two line supports is held,
+    one whose centre of mass lies beyond them is not (and the mechanism LP finds it moving)."""
+    pillars_lo, pillars_hi = [[-0.06, -0.01, 0.0], [0.04, -0.01, 0.0]], [[-0.04, 0.01, 0.1], [0.06, 0.01, 0.1]]
+    lines = lp_module.Contacts(np.array([2, 2, 0, 1]), np.array([0, 1, -1, -1]),
+                               np.array([[-0.05, -0.01], [0.05, -0.01], [-0.06, -0.01], [0.04, -0.01]]),
+                               np.array([[-0.05, 0.01], [0.05, 0.01], [-0.04, 0.01], [0.06, 0.01]]))
+    mass = np.array([0.05, 0.05, 0.1])
+    for lintel_end, held in ((0.06, True), (0.2, False)):  # the lintel from x = -0.06 to its end
+        lo = np.array(pillars_lo + [[-0.06, -0.01, 0.1]])
+        hi = np.array(pillars_hi + [[lintel_end, 0.01, 0.12]])
+        assert lp_module.balanced(lines, lo, hi, mass) == held
+        own = np.stack([mass / mass.mean(), np.zeros(3), np.zeros(3)], axis=1)
+        assert lp_module.mechanism(lines, (lo + hi) / 2, own, np.ones(3, dtype=bool)).any() != held
+
+
 def test_lp_empty_structure() -> None:
     result = lp_stability(Structure([]))
     assert result.stable and result.stability == 1.0 and result.falling == []

@@ -175,14 +175,15 @@ def balanced(shrunk: Contacts, lo: np.ndarray, hi: np.ndarray, mass: np.ndarray,
     of_block[up, np.arange(k)] = 1.0
     onto_block = np.zeros((n, k))  # [b, k]: contact k presses on block b
     onto_block[down[on_block], on_block] = 1.0
-    supports = of_block.sum(axis=1)
+    even = 1.0 / of_block.sum(axis=1)[up]
     area = np.prod(shrunk.hi - shrunk.lo, axis=1)
-    base = np.where(supports[up] == 1, 1.0, area / np.maximum(of_block @ area, 1e-300)[up])
+    total_area = (of_block @ area)[up]
+    # Shares by area; even ones where every support of a block has shrunk to a line.
+    base = np.where(total_area > 0, area / np.maximum(total_area, 1e-300), even)
     rect = (shrunk.lo + shrunk.hi) / 2
     own = mass[:, None] * (lo[:, :2] + hi[:, :2]) / 2
     # The correction moves shares along the rectangles' spread about their plain mean, so that zero-area
     # (line) contacts can take a share too.
-    even = 1.0 / supports[up]
     spread = rect - (of_block @ (even[:, None] * rect))[up]
     sxx, sxy, syy = (of_block @ (even[:, None] * spread[:, [0, 0, 1]] * spread[:, [0, 1, 1]])).T
     ridge = 1e-9 * (sxx + syy) + 1e-18  # supports in a line leave one direction without spread
