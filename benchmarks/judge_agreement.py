@@ -167,15 +167,20 @@ def random_structure(rng: np.random.Generator, min_blocks: int = 2, max_blocks: 
 _PATTERN_GENERATOR = None
 
 
-def pattern_structure(rng: np.random.Generator) -> tuple[str, Structure]:
-    """One stability-pattern structure (the generator's), perturbed half of the time."""
+def _pattern_generator():
+    """The stability-pattern generator (synth/generator.py), one per worker process."""
     global _PATTERN_GENERATOR
-    if _PATTERN_GENERATOR is None:  # one per worker process
+    if _PATTERN_GENERATOR is None:
         from stackitup_drake.synth.generator import StructureGenerator
 
         _PATTERN_GENERATOR = StructureGenerator(LIBRARY)
+    return _PATTERN_GENERATOR
+
+
+def pattern_structure(rng: np.random.Generator) -> tuple[str, Structure]:
+    """One stability-pattern structure (the generator's), perturbed half of the time."""
     while True:
-        structure = _PATTERN_GENERATOR.generate(rng)
+        structure = _pattern_generator().generate(rng)
         if rng.random() < 0.5:
             return "patterns", structure
         shaken = perturb(rng, structure)
@@ -407,12 +412,10 @@ def _random_family(rng: np.random.Generator, n: int) -> Structure:
 
 def _pattern_structures(rng: np.random.Generator, fewest: int, most: int, count: int) -> list[Structure]:
     """``count`` generator structures of ``fewest`` to ``most`` blocks, every other one shifted (perturb)."""
-    from stackitup_drake.synth.generator import StructureGenerator
-
-    generator, structures = StructureGenerator(LIBRARY), []
+    structures: list[Structure] = []
     while len(structures) < count:
         try:
-            structure = generator.generate(int(rng.integers(2**31)), n_blocks=most)
+            structure = _pattern_generator().generate(int(rng.integers(2**31)), n_blocks=most)
         except RuntimeError:
             continue
         if len(structure) < fewest:  # the size asked for is a target the generator often falls short of

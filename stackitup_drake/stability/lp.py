@@ -202,7 +202,7 @@ def balanced(shrunk: Contacts, lo: np.ndarray, hi: np.ndarray, mass: np.ndarray,
         if ((pressure >= shrunk.lo - _BALANCE_TOL) & (pressure <= shrunk.hi + _BALANCE_TOL)).all():
             return True
         if round_ == rounds:
-            return False
+            break
         gap = load_centre - base_centre
         pull = np.stack([syy * gap[:, 0] - sxy * gap[:, 1], sxx * gap[:, 1] - sxy * gap[:, 0]], axis=1) / det[:, None]
         share = np.maximum(base + even * (spread * pull[up]).sum(axis=1), 0.0)
