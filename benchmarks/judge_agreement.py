@@ -3,6 +3,7 @@
     python benchmarks/judge_agreement.py --n 500 --seed 0 --workers 2 [--source patterns] [--verdicts FILE]
     python benchmarks/judge_agreement.py --knife-edge     # the measurement behind lp.py's knife-edge model
     python benchmarks/judge_agreement.py --tower-tops     # the knife edge of tall towers' top blocks
+    python benchmarks/judge_agreement.py --off-centre     # the knife edge of loads off-centre along the edge
     python benchmarks/judge_agreement.py --lp-timings     # only the LP's timings (also printed after the table)
     ... --sim-time-step 5e-4                              # any of them with another simulation time step
 
@@ -329,6 +330,48 @@ def run_tower_tops(workers: int) -> None:
         print(f"{name:34s} {height:9.0f} {1000 * sim:7.2f} {1000 * lp:7.2f}")
 
 
+# ---------------------------------------------------------------- loads off-centre along the edge
+
+# (base type, top type, blocks stacked on top, shift in mm along y): the top stack moves towards the base's
+# x edge while shifted along that edge, so that it overhangs in y too and its load presses off the centre
+# of the contact rectangle's edge (the taper of stability/lp.py's edge_lines).
+OFF_CENTRE_CASES = [
+    ("cube_l", "cube_l", 1, 0),
+    ("cube_l", "cube_l", 1, 10),
+    ("cube_l", "cube_l", 1, 15),
+    ("cube_l", "cube_l", 1, 20),
+    ("cube_l", "cube_l", 2, 15),
+    ("tall", "cube_l", 1, 0),
+    ("tall", "cube_l", 1, 8),
+    ("tall", "cube_l", 1, 14),
+    ("cube_l", "block", 1, 15),
+]
+
+
+def off_centre_stack(base: str, top: str, k: int, shift_mm: float, inside: float) -> Structure:
+    """``offset_stack`` along x with the top stack also shifted by ``shift_mm`` along y."""
+    structure = offset_stack(base, top, k, 0, inside)
+    for block in structure.blocks[1:]:
+        block.position[1] = shift_mm / 1000
+    return structure
+
+
+def _off_centre_row(case: tuple[str, str, int, float]) -> tuple[float, float]:
+    return both_knife_edges(lambda d: off_centre_stack(*case, d))
+
+
+def run_off_centre(workers: int) -> None:
+    rows = measure_cases(_off_centre_row, OFF_CENTRE_CASES, workers, "off-centre knife edges")
+    print(f"knife edge along x, mm inside the base's edge (sim step {SIM.time_step * 1000:g} ms)")
+    print(f"{'stack':34s} {'e / L':>6s} {'sim mm':>7s} {'LP mm':>7s}")
+    for (base, top, k, shift), (sim, lp) in zip(OFF_CENTRE_CASES, rows):
+        half_base, half_top = LIBRARY[base].size[1] / 2, LIBRARY[top].size[1] / 2
+        lo, hi = max(-half_base, shift / 1000 - half_top), min(half_base, shift / 1000 + half_top)
+        off = abs(shift / 1000 - (lo + hi) / 2) / (hi - lo)  # the load's offset along the edge / its length
+        name = f"{k} {top} on {base}, shifted {shift:g} mm"
+        print(f"{name:34s} {off:6.2f} {1000 * sim:7.2f} {1000 * lp:7.2f}")
+
+
 # ---------------------------------------------------------------- agreement
 
 
@@ -488,6 +531,8 @@ def main() -> None:
     parser.add_argument("--source", choices=sorted(SOURCES), default="mixed", help="where structures come from")
     parser.add_argument("--knife-edge", action="store_true", help="measure the knife edge of both judges")
     parser.add_argument("--tower-tops", action="store_true", help="measure the knife edge of tall towers' top blocks")
+    parser.add_argument("--off-centre", action="store_true",
+                        help="measure the knife edge of loads off-centre along the edge")
     parser.add_argument("--lp-timings", action="store_true", help="only the LP timings (no simulation)")
     parser.add_argument("--sim-time-step", type=float, default=SIM.time_step,
                         help=f"the simulation judge's time step in s (default {SIM.time_step:g})")
@@ -499,6 +544,8 @@ def main() -> None:
         run_knife_edge(args.workers)
     elif args.tower_tops:
         run_tower_tops(args.workers)
+    elif args.off_centre:
+        run_off_centre(args.workers)
     else:
         run_agreement(args.n, args.seed, args.workers, SOURCES[args.source], dump=args.dump, verdicts=args.verdicts)
 

@@ -71,6 +71,10 @@ CASES = {
     "knife edge beside a flush neighbour": (
         stack(("column", 0, 0), ("column", -0.03 + 1e-9, 0.03), ("cube_s", 0, 0.0144)), [2]
     ),
+    # a cube on a cube, shifted 2 cm along y: its load presses 5 mm off the centre of the 3 cm long x edge,
+    # and the knife edge there is 1.84 mm in the simulator (1.28 mm unshifted; --off-centre benchmark)
+    "load off-centre along the edge, 1.5 mm inside": (stack(("cube_l", 0, 0), ("cube_l", 0.0235, 0.02)), [1]),
+    "load off-centre along the edge, 2.3 mm inside": (stack(("cube_l", 0, 0), ("cube_l", 0.0227, 0.02)), []),
     # a generated structure: a 24 cm board on two pillars carries its load 1.9 mm inside the right pillar's
     # outer edge; tipping over it puts the whole load on that pillar, not the half it rests with
     "lintel tipping over its outer pillar": (
@@ -95,6 +99,8 @@ SIM_CASES = [
     "knocked off by a falling neighbour",
     "bar crossing a cube",
     "knife edge beside a flush neighbour",
+    "load off-centre along the edge, 1.5 mm inside",
+    "load off-centre along the edge, 2.3 mm inside",
 ]
 
 
@@ -205,6 +211,26 @@ def _plain_lp_falling(structure: Structure) -> list[int]:
         if not moving.any():
             return [b.id for b, s in zip(structure.blocks, standing) if not s]
         standing &= ~moving
+
+
+def test_edge_lines_taper_with_the_load_off_centre() -> None:
+    # One 4 cm x 2 cm rectangle under single-support loads at increasing offsets along x: the y edges
+    # (which run along x) shorten from 4 cm, through 16/27 of it at a quarter of the length off centre
+    # (both branches of the formula meet there), towards 0 at the corner; a load beyond the rectangle
+    # and a block on two supports keep the whole edge.
+    offsets = np.array([0.0, 0.005, 0.01 - 1e-9, 0.01 + 1e-9, 0.019, 0.021])
+    k = len(offsets)
+    contacts = lp_module.Contacts(np.arange(k), np.full(k, -1), np.tile([-0.02, -0.01], (k, 1)),
+                                  np.tile([0.02, 0.01], (k, 1)))
+    load_centre = np.stack([offsets, np.zeros(k), np.full(k, 0.05)], axis=1)
+    lines = lp_module.edge_lines(contacts, load_centre, k)
+    assert lines[:, 0] == pytest.approx([0.02] * k)  # x edges (along y): the load is centred along them
+    y_edges = lines[:, 1]
+    assert y_edges[0] == pytest.approx(0.04) and np.all(np.diff(y_edges[:5]) < 0)
+    assert y_edges[2] == pytest.approx(16 / 27 * 0.04, rel=1e-6) and y_edges[3] == pytest.approx(y_edges[2], rel=1e-6)
+    assert y_edges[4] == pytest.approx(64 / 27 * 0.001) and y_edges[5] == pytest.approx(0.04)
+    two_supports = lp_module.Contacts(np.zeros(2, dtype=int), np.full(2, -1), contacts.lo[:2], contacts.hi[:2])
+    assert lp_module.edge_lines(two_supports, load_centre[[1]], 1) == pytest.approx(np.tile([0.02, 0.04], (2, 1)))
 
 
 def test_lp_shortcuts_change_no_verdict() -> None:

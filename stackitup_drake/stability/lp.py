@@ -52,7 +52,8 @@ from stackitup_drake.stability.geometry import (
 # The knife edge. Rigid blocks tip when their centre of mass passes a support edge; the simulator's
 # compliant blocks tip earlier, by the distance at which the contact under a load W with its centre of
 # mass h above the contact can no longer resist the load's lean (a P-delta instability on an elastic
-# foundation of depth D and modulus E, contact line length L):
+# foundation of depth D and modulus E, contact line length L, shortened where the load is off-centre along
+# the edge, see edge_lines):
 #     margin = KNIFE_EDGE_BASE + KNIFE_EDGE_PDELTA * cbrt(W h D / (E L)).
 # Every support rectangle is shrunk by that margin on each side. Fitted to the simulator's knife edge,
 # bisected to 0.1 mm for 23 stacks of 1-4 blocks of 7 types on 6 base types (benchmarks/judge_agreement.py
@@ -255,8 +256,35 @@ def knife_edge_margins(
     mass at ``load_centre`` (see carried_loads)."""
     height = load_centre[contacts.upper, 2] - lo[contacts.upper, 2]
     lean = GRAVITY * pivot_loads(contacts, carried, len(lo)) * height[:, None]  # W h
-    line = (contacts.hi - contacts.lo)[:, ::-1]  # an x edge runs along y
+    line = edge_lines(contacts, load_centre, len(lo))
     return KNIFE_EDGE_BASE + KNIFE_EDGE_PDELTA * np.cbrt(lean * _depth(contacts, lo, hi)[:, None] / modulus / line)
+
+
+def edge_lines(contacts: Contacts, load_centre: np.ndarray, n: int) -> np.ndarray:
+    """(K, 2) effective length L of each rectangle's x edges and y edges in the knife-edge model.
+
+    Tipping over an edge, a block presses on a narrow strip along it whose width a(s) varies linearly
+    along the edge (the foundation under a rigid block deforms in a plane). The strip's load per length
+    goes as a^2 and its lever from the edge as a/3, so a load off-centre along the edge, by e, tapers the
+    strip, and the knife edge behaves as a uniform strip of length L (1 + t^2/3)^3 / (1 + t^2)^2, where the
+    taper t (0 to 1, where the far end of the strip just closes) solves 2 e / L = 2 t / (3 + t^2); beyond
+    e = L / 4 the strip ends short of the far corner, a triangle 4 (L/2 - e) long, and L_eff = 64/27 (L/2 - e).
+    Only blocks on a single support, with the load above the rectangle: there the load presses at its
+    centre of mass; for a block on several, where it presses on each is not known before the LP, and the
+    whole edge is used."""
+    width = (contacts.hi - contacts.lo)[:, ::-1]  # an x edge runs along y
+    mid = ((contacts.lo + contacts.hi) / 2)[:, ::-1]
+    off = np.abs(load_centre[contacts.upper, 1::-1] - mid)  # e along each edge
+    u = np.minimum(2 * off / np.maximum(width, 1e-300), 0.5)
+    taper = np.where(u > 0, (1 - np.sqrt(1 - 3 * u**2)) / np.maximum(u, 1e-300), 0.0)
+    tapered = width * (1 + taper**2 / 3) ** 3 / (1 + taper**2) ** 2
+    line = np.where(off <= width / 4, tapered, 64 / 27 * np.maximum(width / 2 - off, 0.0))
+    single = np.bincount(contacts.upper, minlength=n)[contacts.upper] == 1
+    # A load beyond one edge tips over it whatever the other edges do (and if it rests on the rectangle
+    # above a falling load, it must not pull its own rectangle into a line).
+    tapers = single & (off < width / 2).all(axis=1)
+    # A load at the very corner leaves no strip; a micrometre keeps the margin finite (and the load out).
+    return np.maximum(np.where(tapers[:, None], line, width), 1e-6)
 
 
 def pivot_loads(contacts: Contacts, carried: np.ndarray, n: int) -> np.ndarray:
@@ -306,8 +334,9 @@ def sway(
     coupling = np.maximum(np.where(related, lean[None, :], 0.0), np.where(related.T, lean[:, None], 0.0))
     order = np.argsort(-lo[upper, 2], kind="stable")  # eliminate from the top down
     depth = _depth(contacts, lo, hi)[joint]
+    lines = edge_lines(contacts, load_centre, n)[joint]
     for axis in (0, 1):
-        line = (contacts.hi - contacts.lo)[joint, 1 - axis]
+        line = lines[:, axis]
         centre = load_centre[upper, axis]
         for inside in (contacts.hi[joint, axis] - centre, centre - contacts.lo[joint, axis]):
             stiffness = np.maximum(inside - KNIFE_EDGE_BASE, 0.0) ** 3 * modulus * line / (KNIFE_EDGE_PDELTA**3 * depth)
