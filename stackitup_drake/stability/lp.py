@@ -394,14 +394,41 @@ def mechanism(contacts: Contacts, centre: np.ndarray, load: np.ndarray, mobile: 
     keep = mobile[contacts.upper]
     lower = column[np.maximum(contacts.lower[keep], 0)]
     lower[contacts.lower[keep] == TABLE] = TABLE
-    start, index, value = _dual_rows(column[contacts.upper[keep]], lower, contacts.lo[keep], contacts.hi[keep],
-                                     centre[block])
+    upper, lo, hi = column[contacts.upper[keep]], contacts.lo[keep], contacts.hi[keep]
+    start, index, value = _dual_rows(upper, lower, lo, hi, centre[block])
     bound = np.ones(3 * len(block))
-    y, work = _solve(load[block].ravel(), -bound, bound, start, index, value)
+    held = _resting_corners(upper, lo, hi, centre[block], load[block])
+    y, work = _solve(load[block].ravel(), -bound, bound, start, index, value, held)
     if work > -_WORK_TOL:
         return moving
     moving[block] = np.abs(y.reshape(-1, 3)).max(axis=1) > _MOVING_TOL
     return moving
+
+
+def _resting_corners(
+    upper: np.ndarray, lo: np.ndarray, hi: np.ndarray, centre: np.ndarray, load: np.ndarray
+) -> np.ndarray | None:
+    """Rows of _dual_rows (three per block) for a starting basis at y = 0, nothing moving: three corners
+    of one support rectangle of each block, the triangle of it (split along its diagonal) that holds the
+    block's load point, on the rectangle that holds it, else on the largest. Started there, the primal
+    simplex needs a few pivots per moving block (a median of 5 in all) instead of about one per variable
+    from the slack basis (about 100 for 30 blocks). None where a block rests on lines only."""
+    blocks = len(centre)
+    weight = np.maximum(load[:, 0], 1e-300)
+    at = centre[:, :2] + np.stack([-load[:, 2], load[:, 1]], axis=1) / weight[:, None] * _LENGTH_SCALE
+    size = hi - lo
+    area = size.prod(axis=1)
+    holds = ((at[upper] >= lo) & (at[upper] <= hi)).all(axis=1)
+    # Per block, its rectangle of most area among those that hold the load point, else among all.
+    order = np.lexsort((area, holds, area > 0, upper))
+    last = np.flatnonzero(np.r_[upper[order][1:] != upper[order][:-1], True])
+    chosen = np.full(blocks, -1)
+    chosen[upper[order][last]] = order[last]
+    if (chosen < 0).any() or (area[chosen] <= 0).any():
+        return None
+    uv = (np.clip(at, lo[chosen], hi[chosen]) - lo[chosen]) / size[chosen]
+    corners = np.where((uv[:, 0] >= uv[:, 1])[:, None], [0, 1, 2], [0, 2, 3])  # corner order of _dual_rows
+    return (4 * chosen[:, None] + corners).ravel()
 
 
 def _dual_rows(
@@ -435,6 +462,8 @@ def _dual_rows(
 _SOLVERS = threading.local()
 _ROWWISE = int(highspy.MatrixFormat.kRowwise)
 _MINIMIZE = int(highspy.ObjSense.kMinimize)
+_BASIC, _AT_LOWER = highspy.HighsBasisStatus.kBasic, highspy.HighsBasisStatus.kLower
+_DUAL, _PRIMAL = 1, 4  # HiGHS simplex_strategy values
 
 
 def _solver() -> highspy._core._Highs:
@@ -446,17 +475,19 @@ def _solver() -> highspy._core._Highs:
         h = _SOLVERS.highs = highspy._core._Highs()
         h.setOptionValue("output_flag", False)
         # Measured on random 5-100 block structures: presolve costs more than it saves on these small LPs
-        # (1.3-2x), and dual simplex with Dantzig pricing is 10-25% faster than primal or the defaults.
+        # (1.3-2x); from the slack basis, dual simplex with Dantzig pricing is 10-25% faster than primal or
+        # the defaults (see _solve for the strategy).
         h.setOptionValue("presolve", "off")
-        h.setOptionValue("simplex_strategy", 1)
         h.setOptionValue("simplex_dual_edge_weight_strategy", 0)
     return h
 
 
 def _solve(
-    cost: np.ndarray, lower: np.ndarray, upper: np.ndarray, start: np.ndarray, index: np.ndarray, value: np.ndarray
+    cost: np.ndarray, lower: np.ndarray, upper: np.ndarray, start: np.ndarray, index: np.ndarray, value: np.ndarray,
+    held: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
-    """min cost'y s.t. rows(y) >= 0, lower <= y <= upper, with HiGHS; returns (y, optimum)."""
+    """min cost'y s.t. rows(y) >= 0, lower <= y <= upper, with HiGHS; returns (y, optimum). ``held``: rows
+    (one per variable) that make a nonsingular starting basis with every variable basic and y = 0."""
     h = _solver()
     rows = len(start) - 1
     # The array form of passModel: building a HighsLp attribute by attribute costs more than the copy.
@@ -465,6 +496,18 @@ def _solve(
                          index.astype(np.int32), value, np.zeros(len(cost), dtype=np.int32))  # all continuous
     if passed != highspy.HighsStatus.kOk:  # run() would solve the previous model again
         raise RuntimeError(f"HiGHS rejected the mechanism LP: {passed}")
+    if held is not None:
+        row_status = np.full(rows, _BASIC, dtype=object)
+        row_status[held] = _AT_LOWER
+        basis = highspy.HighsBasis()
+        basis.col_status = [_BASIC] * len(cost)
+        basis.row_status = row_status.tolist()
+        basis.valid = True
+        # y = 0 is feasible, so the primal simplex starts there; from the slack basis (y at its bounds) the
+        # dual simplex is the faster one.
+        h.setOptionValue("simplex_strategy", _PRIMAL if h.setBasis(basis) == highspy.HighsStatus.kOk else _DUAL)
+    else:
+        h.setOptionValue("simplex_strategy", _DUAL)
     h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         raise RuntimeError(f"HiGHS could not solve the mechanism LP: {h.modelStatusToString(h.getModelStatus())}")
