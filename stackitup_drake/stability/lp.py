@@ -103,7 +103,8 @@ def lp_stability(
     while True:
         live = supported(contacts, standing)
         carried, load_centre = carried_loads(live, lo, hi, mass)
-        shrunk = shrink(live, knife_edge_margins(live, lo, hi, carried, load_centre, modulus))
+        line = edge_lines(live, load_centre, n)
+        shrunk = shrink(live, knife_edge_margins(live, lo, hi, carried, load_centre, modulus, line))
         reach = upward_closure(live, n)
         tower = towers(live, reach, n)
         judged = standing & ~proven
@@ -115,7 +116,7 @@ def lp_stability(
             rest, load = condense(shrunk, centre, weight, carried / mass.mean(), load_centre, tower)
             moving = mechanism(rest, centre, load, judged & ~tower)
         if not moving.any():
-            moving = sway(live, lo, hi, carried, load_centre, modulus, reach, tower)
+            moving = sway(live, lo, hi, carried, load_centre, modulus, reach, tower, line)
         if not moving.any():
             break
         # The mechanism LP is separable over groups of blocks resting on each other: a group with no
@@ -194,11 +195,11 @@ def balanced(shrunk: Contacts, lo: np.ndarray, hi: np.ndarray, mass: np.ndarray,
     share = base
     for round_ in range(rounds + 1):
         shares_centre = of_block @ (share[:, None] * rect)
-        i_minus_p = np.eye(n) - (onto_block * share) @ of_block.T
-        load = np.linalg.solve(i_minus_p, mass)
+        passing = np.linalg.inv(np.eye(n) - (onto_block * share) @ of_block.T)  # (I - P)^-1
+        load = passing @ mass
         offset = rect - shares_centre[up]
         moments = own + onto_block @ ((share * load[up])[:, None] * offset)
-        load_centre = np.linalg.solve(i_minus_p, moments) / np.maximum(load, 1e-300)[:, None]
+        load_centre = passing @ moments / np.maximum(load, 1e-300)[:, None]
         pressure = offset + load_centre[up]
         if ((pressure >= shrunk.lo - _BALANCE_TOL) & (pressure <= shrunk.hi + _BALANCE_TOL)).all():
             return True
@@ -249,14 +250,16 @@ def condense(
 
 
 def knife_edge_margins(
-    contacts: Contacts, lo: np.ndarray, hi: np.ndarray, carried: np.ndarray, load_centre: np.ndarray, modulus: float
+    contacts: Contacts, lo: np.ndarray, hi: np.ndarray, carried: np.ndarray, load_centre: np.ndarray, modulus: float,
+    line: np.ndarray | None = None,
 ) -> np.ndarray:
     """(K, 2) margins (m) for the x and y edges of each rectangle: the P-delta knife edge (see top) under
     the load that presses on the edge when its block tips over it (:func:`pivot_loads`), its centre of
-    mass at ``load_centre`` (see carried_loads)."""
+    mass at ``load_centre`` (see carried_loads). ``line``: the edges' edge_lines, if already known."""
     height = load_centre[contacts.upper, 2] - lo[contacts.upper, 2]
     lean = GRAVITY * pivot_loads(contacts, carried, len(lo)) * height[:, None]  # W h
-    line = edge_lines(contacts, load_centre, len(lo))
+    if line is None:
+        line = edge_lines(contacts, load_centre, len(lo))
     return KNIFE_EDGE_BASE + KNIFE_EDGE_PDELTA * np.cbrt(lean * _depth(contacts, lo, hi)[:, None] / modulus / line)
 
 
@@ -313,7 +316,7 @@ def _depth(contacts: Contacts, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 def sway(
     contacts: Contacts, lo: np.ndarray, hi: np.ndarray, carried: np.ndarray, load_centre: np.ndarray, modulus: float,
-    reach: np.ndarray, tower: np.ndarray,
+    reach: np.ndarray, tower: np.ndarray, line: np.ndarray | None = None,
 ) -> np.ndarray:
     """(N,) mask of the blocks above the lowest joint of a tower that sways over (none: it stands).
 
@@ -323,28 +326,29 @@ def sway(
     gains the moment W h t of the load above. Joints stacked on each other lean together: the tower stands
     iff K - G is positive definite, G[i, j] = W h of the higher of two joints one above the other (else 0).
     With a single joint this is the knife-edge margin again; a slender tower of several joints close to
-    their margins sways over as a whole, as it does in the simulator."""
+    their margins sways over as a whole, as it does in the simulator. ``line``: the contacts' edge_lines,
+    if already known."""
     n = len(lo)
     # Towers only (``tower``, see towers(); ``reach``, upward_closure): where a block rests on several
     # supports, where its load goes depends on the whole structure's equilibrium, which the LP judges.
-    joint = np.nonzero(tower[contacts.upper])[0]
+    joint = np.flatnonzero(tower[contacts.upper])
+    if line is None:
+        line = edge_lines(contacts, load_centre, n)
     upper = contacts.upper[joint]
     lean = GRAVITY * carried[joint] * (load_centre[upper, 2] - lo[upper, 2])  # W h
-    related = reach[np.ix_(upper, upper)]  # [i, j]: joint j is at or above joint i
+    related = reach[upper][:, upper]  # [i, j]: joint j is at or above joint i
     coupling = np.maximum(np.where(related, lean[None, :], 0.0), np.where(related.T, lean[:, None], 0.0))
+    # The stiffness of every joint leaning over each of its four edges, (4, J): -x, +x, -y, +y in rows.
+    centre = load_centre[upper, :2]
+    inside = np.concatenate([contacts.hi[joint] - centre, centre - contacts.lo[joint]], axis=1).T[[0, 2, 1, 3]]
+    stiffness = (np.maximum(inside - KNIFE_EDGE_BASE, 0.0) ** 3 * modulus * np.repeat(line[joint].T, 2, axis=0)
+                 / (KNIFE_EDGE_PDELTA**3 * _depth(contacts, lo, hi)[joint]))
+    weak = ~(stiffness > coupling.sum(axis=1)).all(axis=1)  # diagonally dominant ones are positive definite
     order = np.argsort(-lo[upper, 2], kind="stable")  # eliminate from the top down
-    depth = _depth(contacts, lo, hi)[joint]
-    lines = edge_lines(contacts, load_centre, n)[joint]
-    for axis in (0, 1):
-        line = lines[:, axis]
-        centre = load_centre[upper, axis]
-        for inside in (contacts.hi[joint, axis] - centre, centre - contacts.lo[joint, axis]):
-            stiffness = np.maximum(inside - KNIFE_EDGE_BASE, 0.0) ** 3 * modulus * line / (KNIFE_EDGE_PDELTA**3 * depth)
-            if (stiffness > coupling.sum(axis=1)).all():
-                continue  # diagonally dominant, so positive definite
-            failed = _first_negative_pivot(np.diag(stiffness) - coupling, order)
-            if failed is not None:
-                return reach[upper[failed]]
+    for k in np.flatnonzero(weak):
+        failed = _first_negative_pivot(np.diag(stiffness[k]) - coupling, order)
+        if failed is not None:
+            return reach[upper[failed]]
     return np.zeros(n, dtype=bool)
 
 
