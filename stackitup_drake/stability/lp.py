@@ -277,17 +277,25 @@ def edge_lines(contacts: Contacts, load_centre: np.ndarray, n: int) -> np.ndarra
     whole edge is used."""
     width = (contacts.hi - contacts.lo)[:, ::-1]  # an x edge runs along y
     mid = ((contacts.lo + contacts.hi) / 2)[:, ::-1]
-    off = np.abs(load_centre[contacts.upper, 1::-1] - mid)  # e along each edge
-    u = np.minimum(2 * off / np.maximum(width, 1e-300), 0.5)
-    taper = np.where(u > 0, (1 - np.sqrt(1 - 3 * u**2)) / np.maximum(u, 1e-300), 0.0)
-    tapered = width * (1 + taper**2 / 3) ** 3 / (1 + taper**2) ** 2
-    line = np.where(off <= width / 4, tapered, 64 / 27 * np.maximum(width / 2 - off, 0.0))
+    off = np.abs(load_centre[contacts.upper, 1::-1] - mid) / np.maximum(width, 1e-300)  # e / L along each edge
     single = np.bincount(contacts.upper, minlength=n)[contacts.upper] == 1
     # A load beyond one edge tips over it whatever the other edges do (and if it rests on the rectangle
     # above a falling load, it must not pull its own rectangle into a line).
-    tapers = single & (off < width / 2).all(axis=1)
+    tapers = single & (off < 0.5).all(axis=1)
     # A load at the very corner leaves no strip; a micrometre keeps the margin finite (and the load out).
-    return np.maximum(np.where(tapers[:, None], line, width), 1e-6)
+    return np.maximum(np.where(tapers[:, None], width * np.interp(off, *_EDGE_TAPER), width), 1e-6)
+
+
+def _edge_taper(points: int = 2001) -> tuple[np.ndarray, np.ndarray]:
+    """L_eff / L as a function of e / L in [0, 1/2] (see edge_lines), tabulated for np.interp: the
+    linear interpolation is within 1.5e-7 of the formula."""
+    r = np.linspace(0.0, 0.5, points)
+    u = np.minimum(2 * r, 0.5)  # 2 e / L, up to where the strip's far end closes
+    taper = np.where(u > 0, (1 - np.sqrt(1 - 3 * u**2)) / np.maximum(u, 1e-300), 0.0)
+    return r, np.where(r <= 0.25, (1 + taper**2 / 3) ** 3 / (1 + taper**2) ** 2, 64 / 27 * (0.5 - r))
+
+
+_EDGE_TAPER = _edge_taper()
 
 
 def pivot_loads(contacts: Contacts, carried: np.ndarray, n: int) -> np.ndarray:
@@ -338,7 +346,7 @@ def sway(
     lean = GRAVITY * carried[joint] * (load_centre[upper, 2] - lo[upper, 2])  # W h
     related = reach[upper][:, upper]  # [i, j]: joint j is at or above joint i
     coupling = np.maximum(np.where(related, lean[None, :], 0.0), np.where(related.T, lean[:, None], 0.0))
-    # The stiffness of every joint leaning over each of its four edges, (4, J): -x, +x, -y, +y in rows.
+    # The stiffness of every joint leaning over each of its four edges, (4, J): +x, -x, +y, -y in rows.
     centre = load_centre[upper, :2]
     inside = np.concatenate([contacts.hi[joint] - centre, centre - contacts.lo[joint]], axis=1).T[[0, 2, 1, 3]]
     stiffness = (np.maximum(inside - KNIFE_EDGE_BASE, 0.0) ** 3 * modulus * np.repeat(line[joint].T, 2, axis=0)
@@ -401,7 +409,8 @@ def mechanism(contacts: Contacts, centre: np.ndarray, load: np.ndarray, mobile: 
     upper, lo, hi = column[contacts.upper[keep]], contacts.lo[keep], contacts.hi[keep]
     start, index, value = _dual_rows(upper, lower, lo, hi, centre[block])
     bound = np.ones(3 * len(block))
-    held = _resting_corners(upper, lo, hi, centre[block], load[block])
+    # The warm start costs more than it saves on LPs of a few blocks (setting a basis takes 0.07 ms).
+    held = _resting_corners(upper, lo, hi, centre[block], load[block]) if len(block) >= _WARM_BLOCKS else None
     y, work = _solve(load[block].ravel(), -bound, bound, start, index, value, held)
     if work > -_WORK_TOL:
         return moving
@@ -468,6 +477,7 @@ _ROWWISE = int(highspy.MatrixFormat.kRowwise)
 _MINIMIZE = int(highspy.ObjSense.kMinimize)
 _BASIC, _AT_LOWER = highspy.HighsBasisStatus.kBasic, highspy.HighsBasisStatus.kLower
 _DUAL, _PRIMAL = 1, 4  # HiGHS simplex_strategy values
+_WARM_BLOCKS = 8  # mechanism LPs of this many blocks or more start from _resting_corners
 
 
 def _solver() -> highspy._core._Highs:
@@ -513,6 +523,10 @@ def _solve(
     else:
         h.setOptionValue("simplex_strategy", _DUAL)
     h.run()
+    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal and held is not None:
+        h.clearSolver()  # a start the simplex could not work from (never seen): again from the slack basis
+        h.setOptionValue("simplex_strategy", _DUAL)
+        h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         raise RuntimeError(f"HiGHS could not solve the mechanism LP: {h.modelStatusToString(h.getModelStatus())}")
     return np.asarray(h.getSolution().col_value), h.getInfo().objective_function_value
