@@ -81,6 +81,8 @@ def interpenetrating_pairs(
     """Index pairs (i < j) of boxes whose overlap exceeds ``tol`` along all three axes."""
     overlap = np.minimum(hi[:, None], hi[None]) - np.maximum(lo[:, None], lo[None])
     hit = (overlap > tol).all(axis=2)
+    if np.count_nonzero(hit) == np.count_nonzero(np.diagonal(hit)):  # each box with itself only (usually)
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
     return np.nonzero(np.triu(hit, k=1))
 
 
