@@ -98,7 +98,7 @@ def lp_stability(
     centre = (lo + hi) / 2
     contacts = support_contacts(lo, hi)
     standing = np.ones(n, dtype=bool)
-    proven = np.zeros(n, dtype=bool)  # blocks of groups shown to stand, untouched since
+    collapse = None  # the contacts and the moving blocks of the last round
     weight = mass / mass.mean()
     while True:
         live = supported(contacts, standing)
@@ -107,21 +107,18 @@ def lp_stability(
         shrunk = shrink(live, knife_edge_margins(live, lo, hi, carried, load_centre, modulus, line))
         reach = upward_closure(live, n)
         tower = towers(live, reach, n)
-        judged = standing & ~proven
         if tipping_towers(shrunk, load_centre, tower):  # the full LP decides which of them fall
-            moving = mechanism(shrunk, centre, _own_loads(weight), judged)
+            moving = mechanism(shrunk, centre, _own_loads(weight), _judged(standing, collapse, n))
         elif balanced(shrunk, lo, hi, mass):  # an equilibrium in closed form: nothing moves
             moving = np.zeros(n, dtype=bool)
         else:
             rest, load = condense(shrunk, centre, weight, carried / mass.mean(), load_centre, tower)
-            moving = mechanism(rest, centre, load, judged & ~tower)
+            moving = mechanism(rest, centre, load, _judged(standing, collapse, n) & ~tower)
         if not moving.any():
             moving = sway(live, lo, hi, carried, load_centre, modulus, reach, tower, line)
         if not moving.any():
             break
-        # The mechanism LP is separable over groups of blocks resting on each other: a group with no
-        # moving block stands, and stays proven until a block of it falls.
-        proven = (proven | judged) & ~_same_group(groups(live, n), moving)
+        collapse = live, moving
         standing &= ~moving
     ids = np.array(structure.ids)
     return LPResult(stable=bool(standing.all()), stability=float(standing.mean()), falling=ids[~standing].tolist())
@@ -149,6 +146,18 @@ def groups(contacts: Contacts, n: int) -> np.ndarray:
         if np.array_equal(wider, linked):
             return linked.argmax(axis=1)  # the lowest index in the group
         linked = wider
+
+
+def _judged(standing: np.ndarray, collapse: tuple[Contacts, np.ndarray] | None, n: int) -> np.ndarray:
+    """(N,) the blocks a mechanism LP must judge. The LP is separable over groups of blocks resting on each
+    other, so after a round in which blocks moved (``collapse``: that round's contacts and moving blocks),
+    only the groups that lost a block can have changed: the others were shown to stand in that round (by
+    the LP, by an earlier one if it did not judge them, or by balanced()). Blocks left without support
+    were in a group that lost a block. In the first round (None), every standing block."""
+    if collapse is None:
+        return standing
+    live, moving = collapse
+    return standing & _same_group(groups(live, n), moving)
 
 
 def _same_group(group: np.ndarray, blocks: np.ndarray) -> np.ndarray:
