@@ -16,15 +16,17 @@ mechanism (separation costs nothing), so the falling blocks are taken away and t
 until nothing more moves: a block that loses its support falls with it.
 
 Two corrections make the rigid model agree with the simulator's compliant blocks: support rectangles
-shrink by a knife-edge margin that grows with the load on the edge as the block tips over it, and
-towers that pass the LP are checked for swaying over as a whole (``sway``).
+shrink by a knife-edge margin that grows with the load on the edge as the block tips over it (and with
+how far off-centre along the edge it presses, ``edge_lines``), and towers that pass the LP are checked for
+swaying over as a whole (``sway``).
 
-Three shortcuts leave every verdict as the plain loop gives it (tests/test_stability.py compares them):
+Shortcuts leave every verdict as the plain loop gives it (tests/test_stability.py compares them):
 a structure for which one load distribution can be written down that presses every contact inside its
 rectangle stands without an LP (``balanced``, a sufficient certificate: it finds 9 in 10 of the standing
 generator structures); towers, blocks on one support carrying only such blocks, are judged in closed form
-and enter the LP as point loads (``condense``); and groups of blocks resting on each other that an LP
-round showed standing are not judged again until one of their blocks falls.
+and enter the LP as point loads (``condense``); after a collapse, only the groups of blocks resting on
+each other that lost a block are judged again (``_judged``); and larger LPs start the simplex from
+nothing moving (``_resting_corners``).
 """
 
 from __future__ import annotations
