@@ -52,18 +52,19 @@ def validate_structure(structure: Structure, tol: float = PENETRATION_TOL) -> No
     """Raise StructureError for a structure that cannot exist: NaN, non-positive sizes, blocks below
     the table top or interpenetrating blocks (overlapping by more than ``tol`` in every axis).
     A block floating with nothing beneath it is allowed: it just falls."""
-    if not structure.blocks:
+    validate_boxes(np.array(structure.ids), *structure.lo_hi(), tol)
+
+
+def validate_boxes(ids: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float = PENETRATION_TOL) -> None:
+    """validate_structure for blocks given by their ids and (N, 3) corners (Structure.lo_hi)."""
+    if not len(ids):
         return
-    ids = np.array(structure.ids)
-    pos = np.array([b.position for b in structure.blocks], dtype=float)
-    size = np.array([b.size for b in structure.blocks], dtype=float)
-    bad = ~np.isfinite(pos).all(axis=1) | ~np.isfinite(size).all(axis=1)
+    bad = ~(np.isfinite(lo).all(axis=1) & np.isfinite(hi).all(axis=1))
     if bad.any():
         raise StructureError(f"blocks {_names(ids[bad])}: position or size is not a finite number")
-    bad = (size <= 0).any(axis=1)
+    bad = (hi - lo <= 0).any(axis=1)
     if bad.any():
         raise StructureError(f"blocks {_names(ids[bad])}: sizes must be positive")
-    lo, hi = pos - size / 2, pos + size / 2
     bad = lo[:, 2] < -tol
     if bad.any():
         depth = ", ".join(f"{-z * 1000:.1f}" for z in lo[bad, 2][:_MAX_NAMED])

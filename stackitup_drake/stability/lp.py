@@ -48,7 +48,7 @@ from stackitup_drake.stability.geometry import (
     carried_loads,
     support_contacts,
     upward_closure,
-    validate_structure,
+    validate_boxes,
 )
 
 # The knife edge. Rigid blocks tip when their centre of mass passes a support edge; the simulator's
@@ -90,12 +90,13 @@ def lp_stability(
 ) -> LPResult:
     """Judge ``structure`` by static equilibrium; masses from ``library`` types, else ``density``.
     ``modulus`` is the simulator's hydroelastic modulus whose knife edge the LP reproduces."""
+    lo, hi = structure.lo_hi()
+    ids = np.array(structure.ids)
     if validate:
-        validate_structure(structure)
+        validate_boxes(ids, lo, hi)
     n = len(structure)
     if n == 0:
         return LPResult(stable=True, stability=1.0, falling=[])
-    lo, hi = structure.lo_hi()
     mass = block_masses(structure, library, density)
     centre = (lo + hi) / 2
     contacts = support_contacts(lo, hi)
@@ -122,7 +123,6 @@ def lp_stability(
             break
         collapse = live, moving
         standing &= ~moving
-    ids = np.array(structure.ids)
     return LPResult(stable=bool(standing.all()), stability=float(standing.mean()), falling=ids[~standing].tolist())
 
 
