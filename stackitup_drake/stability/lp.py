@@ -489,6 +489,7 @@ _MINIMIZE = int(highspy.ObjSense.kMinimize)
 _BASIC, _AT_LOWER = highspy.HighsBasisStatus.kBasic, highspy.HighsBasisStatus.kLower
 _DUAL, _PRIMAL = 1, 4  # HiGHS simplex_strategy values
 _WARM_BLOCKS = 8  # mechanism LPs of this many blocks or more start from _resting_corners
+_SCALE_DEFAULT = 2  # HiGHS's simplex_scale_strategy default
 
 
 def _solver() -> highspy._core._Highs:
@@ -530,13 +531,19 @@ def _solve(
         basis.valid = True
         # y = 0 is feasible, so the primal simplex starts there; from the slack basis (y at its bounds) the
         # dual simplex is the faster one.
-        h.setOptionValue("simplex_strategy", _PRIMAL if h.setBasis(basis) == highspy.HighsStatus.kOk else _DUAL)
+        warm = h.setBasis(basis) == highspy.HighsStatus.kOk
+        h.setOptionValue("simplex_strategy", _PRIMAL if warm else _DUAL)
+        # From y = 0 the few pivots need no scaling, which costs 8 % of such a solve; from the slack basis
+        # scaling pays for itself.
+        h.setOptionValue("simplex_scale_strategy", 0 if warm else _SCALE_DEFAULT)
     else:
         h.setOptionValue("simplex_strategy", _DUAL)
+        h.setOptionValue("simplex_scale_strategy", _SCALE_DEFAULT)
     h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal and held is not None:
         h.clearSolver()  # a start the simplex could not work from (never seen): again from the slack basis
         h.setOptionValue("simplex_strategy", _DUAL)
+        h.setOptionValue("simplex_scale_strategy", _SCALE_DEFAULT)
         h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         raise RuntimeError(f"HiGHS could not solve the mechanism LP: {h.modelStatusToString(h.getModelStatus())}")
