@@ -194,7 +194,7 @@ def test_lp_slender_tower_sways_over() -> None:
 def _plain_lp_falling(structure: Structure) -> list[int]:
     """The LP judge without its shortcuts (closed-form equilibria, towers judged in closed form and taken
     out of the LP, groups shown to stand not judged again): one mechanism LP over every standing block per
-    round."""
+    round. The caller decides whether the LPs start warm (lp_module._WARM_BLOCKS)."""
     lo, hi = structure.lo_hi()
     mass, n = block_masses(structure, LIB), len(structure)
     contacts, standing = support_contacts(lo, hi), np.ones(n, dtype=bool)
@@ -233,8 +233,9 @@ def test_edge_lines_taper_with_the_load_off_centre() -> None:
     assert lp_module.edge_lines(two_supports, load_centre[[1]], 1) == pytest.approx(np.tile([0.02, 0.04], (2, 1)))
 
 
-def test_lp_shortcuts_change_no_verdict() -> None:
-    """Generated structures, and copies with a few blocks shifted 2 mm to 2 cm (many then fall)."""
+def test_lp_shortcuts_change_no_verdict(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Generated structures, and copies with a few blocks shifted 2 mm to 2 cm (many then fall), against
+    the plain loop with every LP solved from HiGHS's slack basis (no warm start)."""
     generator = StructureGenerator(LIB)
     rng = np.random.default_rng(0)
     unstable = 0
@@ -245,7 +246,9 @@ def test_lp_shortcuts_change_no_verdict() -> None:
             b.position[0] += rng.choice([-1, 1]) * rng.uniform(0.002, 0.02)
         for candidate in (structure, Structure(blocks)):
             falling = lp_stability(candidate, LIB, validate=False).falling
-            assert falling == _plain_lp_falling(candidate)
+            with monkeypatch.context() as cold:
+                cold.setattr(lp_module, "_WARM_BLOCKS", 10**9)
+                assert falling == _plain_lp_falling(candidate)
             unstable += bool(falling)
     assert unstable >= 10  # the shifted copies exercise the rounds after a collapse
 
