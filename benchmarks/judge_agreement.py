@@ -221,12 +221,14 @@ KNIFE_CASES = [  # (base type, top type, blocks stacked on top, axis of the offs
 ]
 
 
-def offset_stack(base: str, top: str, k: int, axis: int, inside: float) -> Structure:
-    """``k`` blocks of type ``top`` stacked on a ``base`` block, their centres ``inside`` m in from its edge."""
+def offset_stack(base: str, top: str, k: int, axis: int, inside: float, along: float = 0.0) -> Structure:
+    """``k`` blocks of type ``top`` stacked on a ``base`` block, their centres ``inside`` m in from its edge
+    and ``along`` m off its centre along that edge."""
     base_size, top_size = np.array(LIBRARY[base].size), np.array(LIBRARY[top].size)
     blocks = [Block(0, base, base_size, [0, 0, base_size[2] / 2])]
     x = np.zeros(2)
     x[axis] = base_size[axis] / 2 - inside
+    x[1 - axis] = along
     for i in range(k):
         blocks.append(Block(i + 1, top, top_size, [x[0], x[1], base_size[2] + top_size[2] * (i + 0.5)]))
     return Structure(blocks)
@@ -348,16 +350,9 @@ OFF_CENTRE_CASES = [
 ]
 
 
-def off_centre_stack(base: str, top: str, k: int, shift_mm: float, inside: float) -> Structure:
-    """``offset_stack`` along x with the top stack also shifted by ``shift_mm`` along y."""
-    structure = offset_stack(base, top, k, 0, inside)
-    for block in structure.blocks[1:]:
-        block.position[1] = shift_mm / 1000
-    return structure
-
-
 def _off_centre_row(case: tuple[str, str, int, float]) -> tuple[float, float]:
-    return both_knife_edges(lambda d: off_centre_stack(*case, d))
+    base, top, k, shift_mm = case
+    return both_knife_edges(lambda d: offset_stack(base, top, k, 0, d, along=shift_mm / 1000))
 
 
 def run_off_centre(workers: int) -> None:
