@@ -193,8 +193,9 @@ def test_lp_slender_tower_sways_over() -> None:
 
 def _plain_lp_falling(structure: Structure) -> list[int]:
     """The LP judge without its shortcuts (closed-form equilibria, towers judged in closed form and taken
-    out of the LP, groups shown to stand not judged again): one mechanism LP over every standing block per
-    round. The caller decides whether the LPs start warm (lp_module._WARM_BLOCKS)."""
+    out of the LP, tipping towers dropped without an LP, groups shown to stand not judged again): one
+    mechanism LP over every standing block per round. The caller decides whether the LPs start warm
+    (lp_module._WARM_BLOCKS)."""
     lo, hi = structure.lo_hi()
     mass, n = block_masses(structure, LIB), len(structure)
     contacts, standing = support_contacts(lo, hi), np.ones(n, dtype=bool)

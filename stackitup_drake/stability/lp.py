@@ -24,9 +24,10 @@ Shortcuts leave every verdict as the plain loop gives it (tests/test_stability.p
 a structure for which one load distribution can be written down that presses every contact inside its
 rectangle stands without an LP (``balanced``, a sufficient certificate: it finds 9 in 10 of the standing
 generator structures); towers, blocks on one support carrying only such blocks, are judged in closed form
-and enter the LP as point loads (``condense``); after a collapse, only the groups of blocks resting on
-each other that lost a block are judged again (``_judged``); and larger LPs start the simplex from
-nothing moving (``_resting_corners``).
+and enter the LP as point loads (``condense``); a tower whose load tips over one of its joints drops what
+stands on that joint without an LP where the rest stands without it (``tipping_towers``); after a
+collapse, only the groups of blocks resting on each other that lost a block are judged again
+(``_judged``); and larger LPs start the simplex from nothing moving (``_resting_corners``).
 """
 
 from __future__ import annotations
@@ -110,8 +111,13 @@ def lp_stability(
         shrunk = shrink(live, knife_edge_margins(live, lo, hi, carried, load_centre, modulus, line))
         reach = upward_closure(live, n)
         tower = towers(live, reach, n)
-        if tipping_towers(shrunk, load_centre, tower):  # the full LP decides which of them fall
-            moving = mechanism(shrunk, centre, _own_loads(weight), _judged(standing, collapse, n))
+        tipping = tipping_towers(shrunk, load_centre, tower)
+        if tipping.any():
+            moving = reach[tipping].any(axis=0)  # what stands on the tipping joints
+            # Where each tower tips at one joint and the rest stands without what is on it, that is the
+            # mechanism; otherwise the full LP decides which of them fall.
+            if not (_lone_joints(reach, tipping) and balanced(between(shrunk, standing & ~moving), lo, hi, mass)):
+                moving = mechanism(shrunk, centre, _own_loads(weight), _judged(standing, collapse, n))
         elif balanced(shrunk, lo, hi, mass):  # an equilibrium in closed form: nothing moves
             moving = np.zeros(n, dtype=bool)
         else:
@@ -230,11 +236,23 @@ def towers(contacts: Contacts, reach: np.ndarray, n: int) -> np.ndarray:
     return single & ~(reach & ~single[None, :]).any(axis=1)
 
 
-def tipping_towers(shrunk: Contacts, load_centre: np.ndarray, tower: np.ndarray) -> bool:
-    """Does any tower joint's load have its centre of mass outside its (shrunk) support rectangle?"""
+def tipping_towers(shrunk: Contacts, load_centre: np.ndarray, tower: np.ndarray) -> np.ndarray:
+    """(N,) mask of the tower blocks whose load has its centre of mass outside their (shrunk) support
+    rectangle: everything from them up falls (on a single support nothing else can hold it)."""
     joint = tower[shrunk.upper]
-    at = load_centre[shrunk.upper[joint], :2]
-    return bool(((at < shrunk.lo[joint] - _INSIDE_TOL) | (at > shrunk.hi[joint] + _INSIDE_TOL)).any())
+    at = load_centre[shrunk.upper, :2]
+    out = joint & ((at < shrunk.lo - _INSIDE_TOL) | (at > shrunk.hi + _INSIDE_TOL)).any(axis=1)
+    tipping = np.zeros(len(load_centre), dtype=bool)
+    tipping[shrunk.upper[out]] = True
+    return tipping
+
+
+def _lone_joints(reach: np.ndarray, tipping: np.ndarray) -> bool:
+    """Is each tipping block (a mask) the only one in its tower, none resting on another (``reach``)?
+    Where one tips above another, the LP chooses which goes first (the lower one takes the upper with it;
+    the upper one falling may leave the lower one standing)."""
+    tips = np.flatnonzero(tipping)
+    return int(reach[np.ix_(tips, tips)].sum()) == len(tips)
 
 
 def _own_loads(weight: np.ndarray) -> np.ndarray:
