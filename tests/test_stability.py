@@ -17,6 +17,7 @@ from stackitup_drake.stability.check import check_structure
 import stackitup_drake.stability.lp as lp_module
 from stackitup_drake.stability.geometry import (
     HYDROELASTIC_MODULUS,
+    TABLE,
     block_masses,
     carried_loads,
     rest_heights,
@@ -75,6 +76,12 @@ CASES = {
     # and the knife edge there is 1.84 mm in the simulator (1.28 mm unshifted; --off-centre benchmark)
     "load off-centre along the edge, 1.5 mm inside": (stack(("cube_l", 0, 0), ("cube_l", 0.0235, 0.02)), [1]),
     "load off-centre along the edge, 2.3 mm inside": (stack(("cube_l", 0, 0), ("cube_l", 0.0227, 0.02)), []),
+    # two columns on the ends of a board, their centres of mass 1 cm beyond its ends, under one beam: each
+    # would tip outward alone, but then the beam would have to stretch; friction under it holds their tops
+    "friction frame": (stack(("cube_l", -0.045, 0), ("cube_l", 0.045, 0), ("board", 0, 0), ("column", -0.1, 0),
+                             ("column", 0.1, 0), ("long", 0, 0)), []),
+    "friction frame without its beam": (stack(("cube_l", -0.045, 0), ("cube_l", 0.045, 0), ("board", 0, 0),
+                                              ("column", -0.1, 0), ("column", 0.1, 0)), [3, 4]),
     # a generated structure: a 24 cm board on two pillars carries its load 1.9 mm inside the right pillar's
     # outer edge; tipping over it puts the whole load on that pillar, not the half it rests with
     "lintel tipping over its outer pillar": (
@@ -101,6 +108,8 @@ SIM_CASES = [
     "knife edge beside a flush neighbour",
     "load off-centre along the edge, 1.5 mm inside",
     "load off-centre along the edge, 2.3 mm inside",
+    "friction frame",
+    "friction frame without its beam",
 ]
 
 
@@ -204,7 +213,7 @@ def _plain_lp_falling(structure: Structure) -> list[int]:
         live = lp_module.between(contacts, standing)
         carried, load_centre = carried_loads(live, lo, hi, mass)
         margins = lp_module.knife_edge_margins(live, lo, hi, carried, load_centre, HYDROELASTIC_MODULUS)
-        moving = lp_module.mechanism(lp_module.shrink(live, margins), (lo + hi) / 2, own, standing)
+        moving = lp_module.mechanism(lp_module.shrink(live, margins), (lo + hi) / 2, own, standing, lo[:, 2])
         if not moving.any():
             reach = upward_closure(live, n)
             tower = lp_module.towers(live, reach, n)
@@ -278,6 +287,38 @@ def test_closed_form_equilibrium_is_sound_and_finds_most_standing_structures() -
         certified += claimed
         standing += stands
     assert standing >= 30 and certified >= 0.75 * standing
+
+
+def test_friction_holds_the_frame_and_lets_blocks_tip(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without friction the frame's columns tip outward and the beam falls with them; with the simulator's
+    friction (0.6) it stands. Friction cannot hold a block tipping over its support's edge."""
+    frame, _ = CASES["friction frame"]
+    assert lp_stability(frame, LIB).stable
+    with monkeypatch.context() as frictionless:
+        frictionless.setattr(lp_module, "FRICTION", 0.0)
+        assert lp_stability(frame, LIB).falling == [3, 4, 5]
+    assert lp_stability(CASES["overhang, centre of mass beyond the edge"][0], LIB).falling == [1]
+
+
+def test_friction_rows_let_a_block_slide_only_while_lifting() -> None:
+    # One 4 cm cube on the table, its centre 2 cm above the contact: the rows are u . (n + mu d) >= 0
+    # for the four pyramid generators at each corner.
+    contacts = (np.array([0]), np.array([TABLE]), np.array([[-0.02, -0.02]]), np.array([[0.02, 0.02]]))
+    start, index, value = lp_module._friction_rows(*contacts, np.array([[0.0, 0.0, 0.02]]), np.array([0.0]), 0.6)
+    rows = np.zeros((len(start) - 1, 6))
+    for r in range(len(rows)):
+        rows[r, index[start[r]:start[r + 1]]] = value[start[r]:start[r + 1]]
+    assert rows.shape == (16, 6)
+
+    def admissible(vz=0.0, wx=0.0, wy=0.0, vx=0.0, vy=0.0, wz=0.0) -> bool:
+        return bool((rows @ np.array([vz, wx, wy, vx, vy, wz]) >= -1e-12).all())
+
+    assert not admissible(vx=1.0)  # sliding on the table
+    assert admissible(vz=0.6, vx=1.0) and not admissible(vz=0.59, vx=1.0)  # sliding while lifting by mu
+    assert not admissible(wz=1.0) and admissible(vz=0.12 * 0.2 + 1e-9, wz=0.2)  # twisting: corners slide
+    # Tipping about the +x edge (rate about y, scaled by 0.1 m): the contact's corners move vertically
+    # only once the centre moves with it (vx = -wy dz, vz = wy * 2 cm), so no friction is needed.
+    assert admissible(vz=0.2, wy=-1.0, vx=-0.2) and not admissible(vz=0.2, wy=-1.0)
 
 
 def test_closed_form_equilibrium_on_line_contacts() -> None:

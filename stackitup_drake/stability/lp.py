@@ -15,6 +15,11 @@ blocks with nonzero y are falling. Blocks that rested only on falling blocks may
 mechanism (separation costs nothing), so the falling blocks are taken away and the rest judged again
 until nothing more moves: a block that loses its support falls with it.
 
+Where that finds a mechanism in which a block rests on a moving support and on another, the groups
+concerned are judged again with the simulator's Coulomb friction at the support contacts (six
+velocities per block, a friction pyramid at each corner; see ``mechanism``): two stacks leaning apart
+under a lintel stand when friction under the lintel holds their tops.
+
 Two corrections make the rigid model agree with the simulator's compliant blocks: support rectangles
 shrink by a knife-edge margin that grows with the load on the edge as the block tips over it (and with
 how far off-centre along the edge it presses, ``edge_lines``), and towers that pass the LP are checked for
@@ -66,6 +71,8 @@ KNIFE_EDGE_BASE = 0.20e-3
 KNIFE_EDGE_PDELTA = 1.71
 # Moment arms are divided by this length so that tipping rates and vertical velocities share one scale.
 _LENGTH_SCALE = 0.1
+# Coulomb friction at the support contacts: the simulator's (SimSettings.friction, wood on wood).
+FRICTION = 0.6
 _MOVING_TOL = 1e-7  # |y| above this (y is in [-1, 1]) is a moving block
 _WORK_TOL = 1e-9  # an optimum above -_WORK_TOL (weights are normalised to mean 1) means nothing moves
 _INSIDE_TOL = 1e-9  # m: a tower's load this close to its support rectangle is on it
@@ -117,12 +124,12 @@ def lp_stability(
             # Where each tower tips at one joint and the rest stands without what is on it, that is the
             # mechanism; otherwise the full LP decides which of them fall.
             if not (_lone_joints(reach, tipping) and balanced(between(shrunk, standing & ~moving), lo, hi, mass)):
-                moving = mechanism(shrunk, centre, _own_loads(weight), _judged(standing, collapse, n))
+                moving = mechanism(shrunk, centre, _own_loads(weight), _judged(standing, collapse, n), lo[:, 2])
         elif balanced(shrunk, lo, hi, mass):  # an equilibrium in closed form: nothing moves
             moving = np.zeros(n, dtype=bool)
         else:
             rest, load = condense(shrunk, centre, weight, carried / mass.mean(), load_centre, tower)
-            moving = mechanism(rest, centre, load, _judged(standing, collapse, n) & ~tower)
+            moving = mechanism(rest, centre, load, _judged(standing, collapse, n) & ~tower, lo[:, 2])
         if not moving.any():
             moving = sway(live, lo, hi, carried, load_centre, modulus, reach, tower, line)
         if not moving.any():
@@ -418,24 +425,28 @@ def between(contacts: Contacts, standing: np.ndarray) -> Contacts:
     return Contacts(contacts.upper[keep], contacts.lower[keep], contacts.lo[keep], contacts.hi[keep])
 
 
-def mechanism(contacts: Contacts, centre: np.ndarray, load: np.ndarray, mobile: np.ndarray) -> np.ndarray:
+def mechanism(
+    contacts: Contacts, centre: np.ndarray, load: np.ndarray, mobile: np.ndarray, bottom: np.ndarray | None = None,
+    friction: float | None = None,
+) -> np.ndarray:
     """(N,) mask of the ``mobile`` blocks that move in the optimal collapse mechanism (none: it stands).
 
     ``load`` (N, 3) is each block's vertical load and its two moments about the block's centre in the
     variables' scale (see _dual_rows): the work its motion y does is load . y. The other blocks of
-    ``contacts`` are held fixed; blocks in no contact are gone."""
+    ``contacts`` are held fixed; blocks in no contact are gone.
+
+    The support contacts first carry vertical forces only. Where blocks move, and ``bottom`` (each block's
+    bottom height, where its support contacts lie) is given, the groups of blocks resting on each other
+    that they belong to are judged again with Coulomb ``friction`` (default FRICTION) at the contacts
+    (see _friction_rows): two stacks leaning apart under a lintel stand when friction under the lintel
+    holds their tops. Friction only takes mechanisms away, so it is needed only where the frictionless
+    LP finds one, and only where a block rests on a moving support and on another."""
     n = len(centre)
     moving = np.zeros(n, dtype=bool)
     block = np.flatnonzero(mobile)
     if not len(block):
         return moving
-    # Only the mobile blocks are variables; a contact with a fixed lower block is one with the table.
-    column = np.full(n, TABLE)
-    column[block] = np.arange(len(block))
-    keep = mobile[contacts.upper]
-    lower = column[np.maximum(contacts.lower[keep], 0)]
-    lower[contacts.lower[keep] == TABLE] = TABLE
-    upper, lo, hi = column[contacts.upper[keep]], contacts.lo[keep], contacts.hi[keep]
+    upper, lower, lo, hi = _mobile_contacts(contacts, mobile)
     start, index, value = _dual_rows(upper, lower, lo, hi, centre[block])
     bound = np.ones(3 * len(block))
     # The warm start costs more than it saves on LPs of a few blocks (setting a basis takes 0.07 ms).
@@ -444,7 +455,42 @@ def mechanism(contacts: Contacts, centre: np.ndarray, load: np.ndarray, mobile: 
     if work > -_WORK_TOL:
         return moving
     moving[block] = np.abs(y.reshape(-1, 3)).max(axis=1) > _MOVING_TOL
+    friction = FRICTION if friction is None else friction
+    if bottom is None or friction <= 0:
+        return moving
+    # Friction can only hold a block that rests on a moving support and on another: each other block
+    # can follow its one moving support (or stay on its fixed ones) without sliding, so the mechanism
+    # stands as it is. Else the groups that move are judged with friction (the LP is separable over
+    # groups; the others stand already).
+    several = np.bincount(contacts.upper, minlength=n)[contacts.upper] > 1
+    on_moving = (contacts.lower != TABLE) & moving[np.maximum(contacts.lower, 0)]
+    if not (several & on_moving).any():
+        return moving
+    mobile = mobile & _same_group(groups(contacts, n), moving)
+    moving = np.zeros(n, dtype=bool)
+    block = np.flatnonzero(mobile)
+    upper, lower, lo, hi = _mobile_contacts(contacts, mobile)
+    plane = bottom[contacts.upper[mobile[contacts.upper]]]  # a support contact lies under its upper block
+    start, index, value = _friction_rows(upper, lower, lo, hi, centre[block], plane, friction)
+    cost = np.concatenate([load[block], np.zeros((len(block), 3))], axis=1).ravel()
+    bound = np.ones(len(cost))
+    held = _friction_basis(upper, lo, hi, centre[block], load[block])
+    y, work = _solve(cost, -bound, bound, start, index, value, held)
+    if work > -_WORK_TOL:
+        return moving
+    moving[block] = np.abs(y.reshape(-1, 6)).max(axis=1) > _MOVING_TOL
     return moving
+
+
+def _mobile_contacts(contacts: Contacts, mobile: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The contacts under ``mobile`` blocks, their blocks numbered among the mobile ones: (upper, lower, lo,
+    hi); a contact with a fixed lower block is one with the table."""
+    column = np.full(len(mobile), TABLE)
+    column[mobile] = np.arange(int(mobile.sum()))
+    keep = mobile[contacts.upper]
+    lower = column[np.maximum(contacts.lower[keep], 0)]
+    lower[contacts.lower[keep] == TABLE] = TABLE
+    return column[contacts.upper[keep]], lower, contacts.lo[keep], contacts.hi[keep]
 
 
 def _resting_corners(
@@ -473,6 +519,19 @@ def _resting_corners(
     return (4 * chosen[:, None] + corners).ravel()
 
 
+def _friction_basis(
+    upper: np.ndarray, lo: np.ndarray, hi: np.ndarray, centre: np.ndarray, load: np.ndarray
+) -> np.ndarray | None:
+    """Rows of _friction_rows (six per block) for a starting basis at y = 0: on the three corners a, b, c
+    that _resting_corners picks, the generators +x, -x, +y at a, +x, +y at b and +x at c (nonsingular for
+    any rectangle of nonzero area and any height of the centre of mass above it)."""
+    corners = _resting_corners(upper, lo, hi, centre, load)
+    if corners is None:
+        return None
+    a, b, c = 4 * corners.reshape(-1, 3).T  # generator rows per corner row: +x, -x, +y, -y
+    return np.stack([a, a + 1, a + 2, b, b + 2, c], axis=1).ravel()
+
+
 def _dual_rows(
     upper: np.ndarray, lower: np.ndarray, lo: np.ndarray, hi: np.ndarray, centre: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -497,6 +556,45 @@ def _dual_rows(
     cols = np.concatenate([up_cols, down_cols], axis=1)
     vals = np.concatenate([up_vals, down_vals], axis=1)
     used = np.concatenate([np.ones((len(up), 3), dtype=bool), np.repeat(on_block[:, None], 3, axis=1)], axis=1)
+    start = np.concatenate([[0], np.cumsum(used.sum(axis=1))])
+    return start, cols[used], vals[used]
+
+
+def _friction_rows(
+    upper: np.ndarray, lower: np.ndarray, lo: np.ndarray, hi: np.ndarray, centre: np.ndarray, plane: np.ndarray,
+    friction: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row-wise sparse rows of the mechanism LP with Coulomb friction at the support contacts (at height
+    ``plane``): six variables per block, those of _dual_rows then vx, vy and the rate about z (scaled like
+    the others), and per rectangle corner four rows, u . (n + mu d) >= 0 for d = +x, -x, +y, -y, with u
+    the upper block's velocity at the corner minus the lower one's. They are the Farkas dual of
+    compression-only corner forces inside the friction pyramid |f_x|, |f_y| <= mu f_n, so a block may only
+    slide on another while lifting off it (the associative flow rule of limit analysis)."""
+    corner_x = np.stack([lo[:, 0], hi[:, 0], hi[:, 0], lo[:, 0]], axis=1).ravel()
+    corner_y = np.stack([lo[:, 1], lo[:, 1], hi[:, 1], hi[:, 1]], axis=1).ravel()
+    corner_z = np.repeat(plane, 4)
+    up, down = np.repeat(upper, 4), np.repeat(lower, 4)
+    on_block = down != TABLE
+
+    def velocity(block: np.ndarray) -> np.ndarray:
+        # (R, 3, 6): the z, x and y velocity of ``block`` at the corners, per variable.
+        dx, dy, dz = ((np.stack([corner_x, corner_y, corner_z], axis=1) - centre[block]) / _LENGTH_SCALE).T
+        one, zero = np.ones_like(dx), np.zeros_like(dx)
+        return np.stack([np.stack([one, dy, -dx, zero, zero, zero], axis=1),  # vz + wx dy - wy dx
+                         np.stack([zero, zero, dz, one, zero, -dy], axis=1),  # vx + wy dz - wz dy
+                         np.stack([zero, -dz, zero, zero, one, dx], axis=1)], axis=1)  # vy + wz dx - wx dz
+
+    directions = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    # (R, 4, 6): each generator's row coefficients for the upper and the lower block.
+    generator = np.concatenate([np.ones((4, 1)), friction * directions], axis=1)  # n + mu d, as (z, x, y)
+    up_vals = np.einsum("gc,rcv->rgv", generator, velocity(up))
+    down_vals = -np.einsum("gc,rcv->rgv", generator, velocity(np.maximum(down, 0)))
+    cols_up = np.broadcast_to((6 * up[:, None] + np.arange(6))[:, None, :], up_vals.shape)
+    cols_down = np.broadcast_to((6 * np.maximum(down, 0)[:, None] + np.arange(6))[:, None, :], down_vals.shape)
+    down_used = np.broadcast_to(on_block[:, None, None], down_vals.shape)
+    cols = np.concatenate([cols_up, cols_down], axis=2).reshape(-1, 12)
+    vals = np.concatenate([up_vals, down_vals], axis=2).reshape(-1, 12)
+    used = np.concatenate([np.ones(up_vals.shape, dtype=bool), down_used], axis=2).reshape(-1, 12) & (vals != 0)
     start = np.concatenate([[0], np.cumsum(used.sum(axis=1))])
     return start, cols[used], vals[used]
 
