@@ -73,6 +73,7 @@ KNIFE_EDGE_PDELTA = 1.71
 _LENGTH_SCALE = 0.1
 # Coulomb friction at the support contacts: the simulator's (SimSettings.friction, wood on wood).
 FRICTION = 0.6
+_STRIP = 1e-6  # m: the width of a line contact in the friction LP
 _MOVING_TOL = 1e-7  # |y| above this (y is in [-1, 1]) is a moving block
 _WORK_TOL = 1e-9  # an optimum above -_WORK_TOL (weights are normalised to mean 1) means nothing moves
 _INSIDE_TOL = 1e-9  # m: a tower's load this close to its support rectangle is on it
@@ -470,6 +471,10 @@ def mechanism(
     moving = np.zeros(n, dtype=bool)
     block = np.flatnonzero(mobile)
     upper, lower, lo, hi = _mobile_contacts(contacts, mobile)
+    # Rectangles shrunk to lines become strips a micrometre wide: the same knife edge, and then every block
+    # has a rectangle of some area for the starting basis (a block on one line turns about it freely).
+    strip = np.where(hi - lo < _STRIP, (_STRIP - (hi - lo)) / 2, 0.0)
+    lo, hi = lo - strip, hi + strip
     plane = bottom[contacts.upper[mobile[contacts.upper]]]  # a support contact lies under its upper block
     start, index, value = _friction_rows(upper, lower, lo, hi, centre[block], plane, friction)
     cost = np.concatenate([load[block], np.zeros((len(block), 3))], axis=1).ravel()
