@@ -292,9 +292,11 @@ def test_closed_form_equilibrium_is_sound_and_finds_most_standing_structures() -
 def test_friction_holds_the_frame_and_lets_blocks_tip(monkeypatch: pytest.MonkeyPatch) -> None:
     """Without friction the frame's columns tip outward and the beam falls with them; with the simulator's
     friction (0.6) it stands. Friction cannot hold a block tipping over its support's edge."""
+    assert lp_module.FRICTION == DEFAULT_SETTINGS.friction
     frame, _ = CASES["friction frame"]
     assert lp_stability(frame, LIB).stable
-    with monkeypatch.context() as frictionless:
+    assert lp_stability(frame, LIB, friction=0.0).falling == [3, 4, 5]
+    with monkeypatch.context() as frictionless:  # the module default is what the judge uses
         frictionless.setattr(lp_module, "FRICTION", 0.0)
         assert lp_stability(frame, LIB).falling == [3, 4, 5]
     assert lp_stability(CASES["overhang, centre of mass beyond the edge"][0], LIB).falling == [1]

@@ -95,10 +95,12 @@ def lp_stability(
     *,
     density: float = DEFAULT_DENSITY,
     modulus: float = HYDROELASTIC_MODULUS,
+    friction: float | None = None,
     validate: bool = True,
 ) -> LPResult:
     """Judge ``structure`` by static equilibrium; masses from ``library`` types, else ``density``.
-    ``modulus`` is the simulator's hydroelastic modulus whose knife edge the LP reproduces."""
+    ``modulus`` is the simulator's hydroelastic modulus whose knife edge the LP reproduces, ``friction``
+    its Coulomb friction at the support contacts (default FRICTION; 0: vertical forces only)."""
     lo, hi = structure.lo_hi()
     ids = np.array(structure.ids)
     if validate:
@@ -125,12 +127,13 @@ def lp_stability(
             # Where each tower tips at one joint and the rest stands without what is on it, that is the
             # mechanism; otherwise the full LP decides which of them fall.
             if not (_lone_joints(reach, tipping) and balanced(between(shrunk, standing & ~moving), lo, hi, mass)):
-                moving = mechanism(shrunk, centre, _own_loads(weight), _judged(standing, collapse, n), lo[:, 2])
+                moving = mechanism(shrunk, centre, _own_loads(weight), _judged(standing, collapse, n), lo[:, 2],
+                                   friction)
         elif balanced(shrunk, lo, hi, mass):  # an equilibrium in closed form: nothing moves
             moving = np.zeros(n, dtype=bool)
         else:
             rest, load = condense(shrunk, centre, weight, carried / mass.mean(), load_centre, tower)
-            moving = mechanism(rest, centre, load, _judged(standing, collapse, n) & ~tower, lo[:, 2])
+            moving = mechanism(rest, centre, load, _judged(standing, collapse, n) & ~tower, lo[:, 2], friction)
         if not moving.any():
             moving = sway(live, lo, hi, carried, load_centre, modulus, reach, tower, line)
         if not moving.any():
