@@ -464,14 +464,22 @@ def mechanism(
         return moving
     # Friction can only hold a block that rests on a moving support and on another: each other block
     # can follow its one moving support (or stay on its fixed ones) without sliding, so the mechanism
-    # stands as it is. Else the groups that move are judged with friction (the LP is separable over
-    # groups; the others stand already).
+    # stands as it is.
     several = np.bincount(contacts.upper, minlength=n)[contacts.upper] > 1
     on_moving = (contacts.lower != TABLE) & moving[np.maximum(contacts.lower, 0)]
     if not (several & on_moving).any():
         return moving
-    mobile = mobile & _same_group(groups(contacts, n), moving)
-    moving = np.zeros(n, dtype=bool)
+    # The LP is separable over groups of blocks resting on each other; the others stand already.
+    return _friction_mechanism(contacts, centre, load, mobile & _same_group(groups(contacts, n), moving), bottom,
+                               friction)
+
+
+def _friction_mechanism(
+    contacts: Contacts, centre: np.ndarray, load: np.ndarray, mobile: np.ndarray, bottom: np.ndarray, friction: float
+) -> np.ndarray:
+    """mechanism() with Coulomb ``friction`` at the support contacts (see _friction_rows); ``bottom``: each
+    block's bottom height, where its support contacts lie."""
+    moving = np.zeros(len(centre), dtype=bool)
     block = np.flatnonzero(mobile)
     upper, lower, lo, hi = _mobile_contacts(contacts, mobile)
     # Rectangles shrunk to lines become strips a micrometre wide: the same knife edge, and then every block
@@ -523,7 +531,7 @@ def _resting_corners(
     if (chosen < 0).any() or (area[chosen] <= 0).any():
         return None
     uv = (np.clip(at, lo[chosen], hi[chosen]) - lo[chosen]) / size[chosen]
-    corners = np.where((uv[:, 0] >= uv[:, 1])[:, None], [0, 1, 2], [0, 2, 3])  # corner order of _dual_rows
+    corners = np.where((uv[:, 0] >= uv[:, 1])[:, None], [0, 1, 2], [0, 2, 3])  # see _corners
     return (4 * chosen[:, None] + corners).ravel()
 
 
@@ -543,29 +551,19 @@ def _friction_basis(
 def _dual_rows(
     upper: np.ndarray, lower: np.ndarray, lo: np.ndarray, hi: np.ndarray, centre: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Row-wise sparse A': one row per rectangle corner, the upward velocity of the upper block at the
-    corner minus that of the lower block (the table does not move). Variables per block b are
+    """Row-wise sparse A': one row per rectangle corner (see _corners), the upward velocity of the upper
+    block at the corner minus that of the lower block (the table does not move). Variables per block b are
     y[3b] = vertical velocity, y[3b+1] = rate about x, y[3b+2] = rate about y (scaled by _LENGTH_SCALE)."""
-    corner_x = np.stack([lo[:, 0], hi[:, 0], hi[:, 0], lo[:, 0]], axis=1).ravel()
-    corner_y = np.stack([lo[:, 1], lo[:, 1], hi[:, 1], hi[:, 1]], axis=1).ravel()
+    corner_x, corner_y = _corners(lo, hi)
     up, down = np.repeat(upper, 4), np.repeat(lower, 4)
-    on_block = down != TABLE
-    down_c = np.maximum(down, 0)
 
-    def velocity_terms(block: np.ndarray, sign: float) -> tuple[np.ndarray, np.ndarray]:
-        # Upward velocity at (x, y) of block b: vz + wx (y - cy) - wy (x - cx).
-        cols = 3 * block[:, None] + np.arange(3)
+    def velocity_terms(block: np.ndarray) -> np.ndarray:
+        # (R, 3): the upward velocity at (x, y) of block b, vz + wx (y - cy) - wy (x - cx), per variable.
         arm_y = (corner_y - centre[block, 1]) / _LENGTH_SCALE
         arm_x = (corner_x - centre[block, 0]) / _LENGTH_SCALE
-        return cols, sign * np.stack([np.ones_like(arm_x), arm_y, -arm_x], axis=1)
+        return np.stack([np.ones_like(arm_x), arm_y, -arm_x], axis=1)
 
-    up_cols, up_vals = velocity_terms(up, 1.0)
-    down_cols, down_vals = velocity_terms(down_c, -1.0)
-    cols = np.concatenate([up_cols, down_cols], axis=1)
-    vals = np.concatenate([up_vals, down_vals], axis=1)
-    used = np.concatenate([np.ones((len(up), 3), dtype=bool), np.repeat(on_block[:, None], 3, axis=1)], axis=1)
-    start = np.concatenate([[0], np.cumsum(used.sum(axis=1))])
-    return start, cols[used], vals[used]
+    return _packed(up, velocity_terms(up), down, -velocity_terms(np.maximum(down, 0)))
 
 
 def _friction_rows(
@@ -578,11 +576,9 @@ def _friction_rows(
     the upper block's velocity at the corner minus the lower one's. They are the Farkas dual of
     compression-only corner forces inside the friction pyramid |f_x|, |f_y| <= mu f_n, so a block may only
     slide on another while lifting off it (the associative flow rule of limit analysis)."""
-    corner_x = np.stack([lo[:, 0], hi[:, 0], hi[:, 0], lo[:, 0]], axis=1).ravel()
-    corner_y = np.stack([lo[:, 1], lo[:, 1], hi[:, 1], hi[:, 1]], axis=1).ravel()
+    corner_x, corner_y = _corners(lo, hi)
     corner_z = np.repeat(plane, 4)
     up, down = np.repeat(upper, 4), np.repeat(lower, 4)
-    on_block = down != TABLE
 
     def velocity(block: np.ndarray) -> np.ndarray:
         # (R, 3, 6): the z, x and y velocity of ``block`` at the corners, per variable.
@@ -593,16 +589,31 @@ def _friction_rows(
                          np.stack([zero, -dz, zero, zero, one, dx], axis=1)], axis=1)  # vy + wz dx - wx dz
 
     directions = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-    # (R, 4, 6): each generator's row coefficients for the upper and the lower block.
     generator = np.concatenate([np.ones((4, 1)), friction * directions], axis=1)  # n + mu d, as (z, x, y)
-    up_vals = np.einsum("gc,rcv->rgv", generator, velocity(up))
-    down_vals = -np.einsum("gc,rcv->rgv", generator, velocity(np.maximum(down, 0)))
-    cols_up = np.broadcast_to((6 * up[:, None] + np.arange(6))[:, None, :], up_vals.shape)
-    cols_down = np.broadcast_to((6 * np.maximum(down, 0)[:, None] + np.arange(6))[:, None, :], down_vals.shape)
-    down_used = np.broadcast_to(on_block[:, None, None], down_vals.shape)
-    cols = np.concatenate([cols_up, cols_down], axis=2).reshape(-1, 12)
-    vals = np.concatenate([up_vals, down_vals], axis=2).reshape(-1, 12)
-    used = np.concatenate([np.ones(up_vals.shape, dtype=bool), down_used], axis=2).reshape(-1, 12) & (vals != 0)
+    # Each corner's four generator rows, one after the other.
+    up_vals = np.einsum("gc,rcv->rgv", generator, velocity(up)).reshape(-1, 6)
+    down_vals = -np.einsum("gc,rcv->rgv", generator, velocity(np.maximum(down, 0))).reshape(-1, 6)
+    return _packed(np.repeat(up, 4), up_vals, np.repeat(down, 4), down_vals)
+
+
+def _corners(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(4K,) x and (4K,) y of each rectangle's corners, in the order (lo, lo), (hi, lo), (hi, hi), (lo, hi)
+    that _resting_corners and _friction_basis count rows by."""
+    return (np.stack([lo[:, 0], hi[:, 0], hi[:, 0], lo[:, 0]], axis=1).ravel(),
+            np.stack([lo[:, 1], lo[:, 1], hi[:, 1], hi[:, 1]], axis=1).ravel())
+
+
+def _packed(
+    upper: np.ndarray, upper_vals: np.ndarray, lower: np.ndarray, lower_vals: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row-wise sparse (start, index, value) of rows with ``upper_vals`` (R, V) on the V variables of block
+    ``upper`` (R,) and ``lower_vals`` on those of block ``lower``, left out where that is the table."""
+    width = upper_vals.shape[1]
+    columns = np.arange(width)
+    cols = np.concatenate([width * upper[:, None] + columns, width * np.maximum(lower, 0)[:, None] + columns], axis=1)
+    vals = np.concatenate([upper_vals, lower_vals], axis=1)
+    used = np.concatenate([np.ones(upper_vals.shape, dtype=bool),
+                           np.repeat((lower != TABLE)[:, None], width, axis=1)], axis=1) & (vals != 0)
     start = np.concatenate([[0], np.cumsum(used.sum(axis=1))])
     return start, cols[used], vals[used]
 
