@@ -25,7 +25,7 @@ from tqdm import tqdm
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.cli import DEFAULT_SAMPLING_THREADS
-from stackitup_drake.diffusion.refine import refine
+from stackitup_drake.grounding.refine import refine
 from stackitup_drake.diffusion.sampler import DEFAULT_LANGEVIN_STEPS, DEFAULT_LEVELS, RelationModels, sample_poses
 from stackitup_drake.grounding.ground import _instances, ground_graph, relation_satisfaction
 from stackitup_drake.relations.graph import graph_from_structure

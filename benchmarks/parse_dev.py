@@ -6,7 +6,7 @@ DEV_DIR defaults to ../shared/sketches/dev relative to the repository root; the 
 ``library.json`` next to it (else the package default). For every sketch in the manifest: detection recall
 and precision (a detection matches a manifest box at IoU >= 0.5, one-to-one), type accuracy split into
 colour-labelled and ink-only sketches, and the parse time. ``--synthetic N`` adds N sketches per style and
-paper drawn by ``stackitup_drake.sketch.render`` from *other* block libraries (other colours and sizes),
+paper drawn by ``stackitup_drake.synth.sketches`` from *other* block libraries (other colours and sizes),
 on plain and lined paper and as photos, scored the same way against the boxes as drawn.
 
 Acceptance targets: recall and precision >= 98 %, type accuracy >= 98 % labelled and >= 90 % ink-only,
@@ -195,7 +195,7 @@ def synthetic_structure(library: BlockLibrary, rng: np.random.Generator) -> list
 
 
 def synthetic_results(n: int, seed: int, keep: Path | None = None) -> list[FileResult]:
-    from stackitup_drake.sketch.render import PAPERS, STYLES, render_sketch, save_sketch
+    from stackitup_drake.synth.sketches import PAPERS, STYLES, render_sketch, save_sketch
 
     results = []
     libraries = {k: BlockLibrary.from_dict(v, source=k) for k, v in OTHER_LIBRARIES.items()}

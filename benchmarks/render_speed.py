@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from stackitup_drake.blocks import BlockLibrary
-from stackitup_drake.sketch.render import PAPERS, STYLES, render_sketch
+from stackitup_drake.synth.sketches import PAPERS, STYLES, render_sketch
 
 STEPS = [
     ["block", -0.09, 0.0, -0.03, 0.03],

@@ -22,11 +22,11 @@ import numpy as np
 
 from stackitup_drake.api import example_sketch_path
 from stackitup_drake.blocks import BlockLibrary
-from stackitup_drake.build.views import beside_sketch, iso_view, write_png
-from stackitup_drake.sketch.reader import detections_image
+from stackitup_drake.viz.detections import detections_image
+from stackitup_drake.viz.images import write_png
+from stackitup_drake.viz.views import beside_sketch, iso_view
 from stackitup_drake.systems import PipelineOptions, build_pipeline
-from stackitup_drake.systems.snapshots import build_snapshots, strip
-from stackitup_drake.systems.snapshots import write_png as write_rgb_png
+from stackitup_drake.viz.snapshots import build_snapshots, strip
 
 
 def main() -> int:
@@ -58,7 +58,7 @@ def main() -> int:
     write_png(args.out / "example_structure.png", np.concatenate([pad(front), pad(iso)], axis=1))
     snaps = build_snapshots(result.plan, pipeline.scenario, library)
     keep = [snaps[k] for k in sorted(set(np.linspace(0, len(snaps) - 1, 4).round().astype(int)))]
-    write_rgb_png(args.out / "example_build.png", strip(keep, columns=4))
+    write_png(args.out / "example_build.png", strip(keep, columns=4))
 
     doc = execution.to_dict()
     figures = {

@@ -38,14 +38,15 @@ class ParseResult:
     def write(self, out_dir: str | Path) -> list[Path]:
         """Write sketch.json, detections.png, graph.json and graph.svg (or graph.dot without Graphviz)
         into ``out_dir`` atomically: on any error nothing is left half-written."""
-        from stackitup_drake.sketch.reader import write_detections_png
+        from stackitup_drake.viz.detections import detections_image
+        from stackitup_drake.viz.images import write_png
 
         out_dir = Path(out_dir)
         image = None if self.sketch.image is None else Path(self.sketch.image)
         colors = {t.name: t.color for t in self.library}
         with staged_output(out_dir) as stage:
             write_json_atomic(stage / "sketch.json", self.sketch.to_dict())
-            write_detections_png(self.sketch, image, stage / "detections.png", self.library)
+            write_png(stage / "detections.png", detections_image(self.sketch, image, self.library))
             self.graph.save(stage / "graph.json")
             if shutil.which("dot"):
                 self.graph.write_svg(stage / "graph.svg", colors)
@@ -69,9 +70,9 @@ def parse(sketch: str | Path | None = None, library: str | Path | BlockLibrary |
 
 def build(sketch: str | Path | None = None, library: str | Path | BlockLibrary | None = None, **kwargs):
     """Sketch -> stable 3D structure with hidden supports (what ``stackitup build`` does); returns a
-    :class:`stackitup_drake.build.pipeline.BuildResult` (``.structure``, ``.sim``, ``.run.iterations``,
+    :class:`stackitup_drake.design.pipeline.BuildResult` (``.structure``, ``.sim``, ``.run.iterations``,
     ``.write(dir)``). Keyword arguments: seed, hidden_supports, candidates, max_iterations, progress."""
-    from stackitup_drake.build.pipeline import build_from_sketch
+    from stackitup_drake.design.pipeline import build_from_sketch
 
     lib = library if isinstance(library, BlockLibrary) else BlockLibrary.resolve(library)
     return build_from_sketch(sketch, lib, **kwargs)

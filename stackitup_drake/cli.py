@@ -163,7 +163,7 @@ def _cmd_ground(args: argparse.Namespace) -> int:
 
 def _cmd_build(args: argparse.Namespace) -> int:
     from stackitup_drake.blocks import BlockLibrary
-    from stackitup_drake.build.pipeline import build_from_sketch
+    from stackitup_drake.design.pipeline import build_from_sketch
     from stackitup_drake.diffusion.sampler import RelationModels
 
     library = BlockLibrary.resolve(args.library)
@@ -184,7 +184,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     import dataclasses
 
     from stackitup_drake.blocks import BlockLibrary
-    from stackitup_drake.build.evaluate import evaluate, table
+    from stackitup_drake.design.evaluate import evaluate, table
     from stackitup_drake.errors import StackitupError
     from stackitup_drake.io import write_json_atomic
 

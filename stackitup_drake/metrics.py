@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from stackitup_drake.blocks import Structure
+from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.relations import front_view_boxes, front_view_relations
-from stackitup_drake.stability.metrics import stability_score
+from stackitup_drake.stability.sim import DEFAULT_SETTINGS, SimSettings, simulate
 
 __all__ = ["resemblance", "stability_score", "centred_front_view"]
 
@@ -41,3 +41,10 @@ def resemblance(sketch_boxes_xz: np.ndarray, sketch_ids: list[int], structure: S
     lo, hi = visible.lo_hi()
     got = front_view_relations(centred_front_view(front_view_boxes(lo, hi)), list(sketch_ids))
     return len(want & got) / len(want)
+
+
+def stability_score(
+    structure: Structure, library: BlockLibrary | None = None, settings: SimSettings = DEFAULT_SETTINGS
+) -> float:
+    """Physical stability: the fraction of blocks that stay in place when the structure is simulated."""
+    return simulate(structure, library, settings).stability

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
-from stackitup_drake.build.hidden import SupportSearch, failure_roots, shown_area
-from stackitup_drake.build.order import assembly_order
+from stackitup_drake.design.hidden import SupportSearch, failure_roots, shown_area
+from stackitup_drake.design.order import assembly_order
 from stackitup_drake.sketch.regularise import regularise_front_boxes
 from stackitup_drake.stability.lp import lp_stability
 

@@ -3,7 +3,7 @@
 import numpy as np
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
-from stackitup_drake.diffusion.refine import refine
+from stackitup_drake.grounding.refine import refine
 from stackitup_drake.grounding.ground import relation_satisfaction
 from stackitup_drake.relations import RelationInstance
 from stackitup_drake.stability.lp import lp_stability

@@ -15,7 +15,9 @@ from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.errors import SketchError
 from stackitup_drake.sketch.block_types import assign_types, ciede2000, fit_types, hex_to_lab
 from stackitup_drake.sketch.model import Sketch, iou_matrix
-from stackitup_drake.sketch.reader import read_sketch, read_sketch_detailed, write_detections_png
+from stackitup_drake.sketch.reader import read_sketch, read_sketch_detailed
+from stackitup_drake.viz.detections import detections_image
+from stackitup_drake.viz.images import write_png
 
 _SHARED_DEV = Path(__file__).resolve().parents[2] / "shared" / "sketches" / "dev"
 DEV = _SHARED_DEV if _SHARED_DEV.is_dir() else Path(__file__).resolve().parent / "data" / "dev"
@@ -153,7 +155,7 @@ def test_large_photo_is_read_at_working_resolution_and_mapped_back(library, tmp_
 
 
 def _render(boxes, lib, tmp_path, name, **kw):
-    from stackitup_drake.sketch.render import render_sketch, save_sketch
+    from stackitup_drake.synth.sketches import render_sketch, save_sketch
 
     r = render_sketch(boxes, lib, **kw)
     path = tmp_path / f"{name}.jpg"
@@ -167,7 +169,7 @@ def _render(boxes, lib, tmp_path, name, **kw):
      ("pencil", "lined", 3.0), ("marker", "photo", -8.0), ("ink", "lined", 0.0)],
 )
 def test_rendered_sketch_from_another_library(workshop, tmp_path, style, paper, rotation):
-    pytest.importorskip("stackitup_drake.sketch.render")
+    pytest.importorskip("stackitup_drake.synth.sketches")
     r, path = _render(WORKSHOP_BRIDGE, workshop, tmp_path, f"{style}-{paper}", style=style, paper=paper,
                       seed=11, rotation_deg=rotation, label=True, stray_marks=True)
     reading = read_sketch_detailed(path, workshop)
@@ -184,7 +186,7 @@ def test_rendered_sketch_from_another_library(workshop, tmp_path, style, paper, 
 
 def test_ink_sketch_with_a_near_black_library_colour_reads_by_shape(workshop, tmp_path):
     """The workshop library has a type drawn in #111111; an ink sketch must not make every block that type."""
-    pytest.importorskip("stackitup_drake.sketch.render")
+    pytest.importorskip("stackitup_drake.synth.sketches")
     _, path = _render(WORKSHOP_BRIDGE, workshop, tmp_path, "ink", style="ink", seed=4, rotation_deg=0.0)
     reading = read_sketch_detailed(path, workshop)
     assert reading.mode == "shape"
@@ -192,7 +194,7 @@ def test_ink_sketch_with_a_near_black_library_colour_reads_by_shape(workshop, tm
 
 
 def test_colour_no_type_has_is_an_error(workshop, tmp_path):
-    pytest.importorskip("stackitup_drake.sketch.render")
+    pytest.importorskip("stackitup_drake.synth.sketches")
     recoloured = json.loads(json.dumps(OTHER))
     for spec, colour in zip(recoloured["types"].values(), ["#00b4ff", "#ff00c8", "#9dff00", "#ffe600", "#00ffa0",
                                                            "#7a7a7a"]):
@@ -366,10 +368,10 @@ def test_write_detections_png(library, tmp_path):
     path = DEV / "bridge--ink.jpg"
     sketch = read_sketch(path, library)
     out = tmp_path / "out" / "detections.png"
-    write_detections_png(sketch, path, out)
+    write_png(out, detections_image(sketch, path))
     img = cv2.imread(str(out))
     assert img is not None and max(img.shape[:2]) >= 800
     vec = read_sketch(_write(tmp_path, [[0, 0, 3, 10], [0, 10, 18, 12]]), library)
-    write_detections_png(vec, None, tmp_path / "vector.png", library)
+    write_png(tmp_path / "vector.png", detections_image(vec, None, library))
     assert cv2.imread(str(tmp_path / "vector.png")) is not None
     assert not list((tmp_path / "out").glob(".*"))  # no temporary file left behind

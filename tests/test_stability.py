@@ -24,7 +24,7 @@ from stackitup_drake.stability.geometry import (
     support_contacts,
     upward_closure,
 )
-from stackitup_drake.stability.metrics import stability_score
+from stackitup_drake.metrics import stability_score
 from stackitup_drake.stability.sim import DEFAULT_SETTINGS, SimSettings
 from stackitup_drake.synth.generator import StructureGenerator
 

@@ -15,7 +15,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
-from stackitup_drake.build.pipeline import build_from_sketch
+from stackitup_drake.design.pipeline import build_from_sketch
 from stackitup_drake.cli import main
 from stackitup_drake.robot.planner import Planner
 from stackitup_drake.robot.scenario import load_scenario
@@ -169,7 +169,7 @@ def test_cli_simulate_bad_sketch_is_one_line(tmp_path, capsys):
 
 
 def test_snapshot_camera_looks_at_the_build_site_and_strip_captions():
-    from stackitup_drake.systems.snapshots import EYE, TARGET, camera_pose, strip
+    from stackitup_drake.viz.snapshots import EYE, TARGET, camera_pose, strip
 
     X = camera_pose()
     forward = X.rotation().matrix()[:, 2]

@@ -29,7 +29,7 @@ Training data (``scripts/train_e2e_baseline.py``)
 The project's synthetic stable structures (the same generator as StackItUp's training data). For each, the
 blocks visible in the front view (x-z) are kept (:func:`visible_blocks`: at least half of a block's front
 face is not hidden by blocks in front of it, and its face does not overlap a nearer kept one) and drawn with
-:func:`stackitup_drake.sketch.render.render_sketch` in a random style, paper and seed. The target is those
+:func:`stackitup_drake.synth.sketches.render_sketch` in a random style, paper and seed. The target is those
 visible blocks' 3D centroids, centred in x and y; the occluded blocks (the hidden supports) are left out of
 both the sketch and the target, as they are at test time.
 """
@@ -206,7 +206,7 @@ def training_example(structure: Structure, library: BlockLibrary, rng: np.random
                      img: int = IMG, max_blocks: int = TRAIN_MAX_BLOCKS) -> dict[str, np.ndarray] | None:
     """One (image, sizes, target centroids) example: the visible blocks of ``structure`` drawn as a sketch."""
     from stackitup_drake.relations import front_view_boxes
-    from stackitup_drake.sketch.render import PAPERS, STYLES, render_sketch
+    from stackitup_drake.synth.sketches import PAPERS, STYLES, render_sketch
 
     keep = visible_blocks(structure)
     if not keep or len(keep) > max_blocks:

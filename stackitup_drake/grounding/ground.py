@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
-from stackitup_drake.diffusion.refine import SLACK_WEIGHT, refine
+from stackitup_drake.grounding.refine import SLACK_WEIGHT, refine
 from stackitup_drake.diffusion.sampler import (
     DEFAULT_LANGEVIN_STEPS,
     DEFAULT_LEVELS,

@@ -1,6 +1,6 @@
 """Reading sketches: raster images (scans, photos) and vector box lists, into typed front-view boxes."""
 
 from stackitup_drake.sketch.model import Sketch, SketchBox
-from stackitup_drake.sketch.reader import read_sketch, write_detections_png
+from stackitup_drake.sketch.reader import read_sketch
 
-__all__ = ["Sketch", "SketchBox", "read_sketch", "write_detections_png"]
+__all__ = ["Sketch", "SketchBox", "read_sketch"]

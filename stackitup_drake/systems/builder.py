@@ -37,8 +37,8 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, Leaf
 from pydrake.systems.primitives import ConstantValueSource
 
 from stackitup_drake.blocks import BlockLibrary
-from stackitup_drake.build.loop import MAX_ITERATIONS, Iteration
-from stackitup_drake.build.pipeline import DEFAULT_CANDIDATES, BuildResult, describe_iteration
+from stackitup_drake.design.loop import MAX_ITERATIONS, Iteration
+from stackitup_drake.design.pipeline import DEFAULT_CANDIDATES, BuildResult, describe_iteration
 from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.errors import StackitupError
 from stackitup_drake.systems.design import (

@@ -1,7 +1,7 @@
 """The design half of the pipeline as Drake LeafSystems: sketch -> relation graph -> grounding <-> stability
 judge <-> hidden-support update -> the finished structure.
 
-The forward-backward loop of :func:`stackitup_drake.build.loop.ground_iteratively` is carried in the
+The forward-backward loop of :func:`stackitup_drake.design.loop.ground_iteratively` is carried in the
 abstract state of :class:`HiddenSupportUpdate`: its ``request`` output (G_t, the seed, the initial layout)
 depends on that state only, so the loop request -> :class:`DiffusionGrounding` -> :class:`StabilityEvaluator`
 -> back into the updater is not an algebraic loop. One periodic unrestricted update (every
@@ -26,7 +26,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from stackitup_drake.blocks import BlockLibrary, Structure
-from stackitup_drake.build.loop import (
+from stackitup_drake.design.loop import (
     FAITHFUL_INIT_LEVEL,
     MAX_ITERATIONS,
     REGROUND_LEVEL,
@@ -35,7 +35,7 @@ from stackitup_drake.build.loop import (
     backward_step,
     last_resort_run,
 )
-from stackitup_drake.build.pipeline import DEFAULT_CANDIDATES, BuildResult, finish
+from stackitup_drake.design.pipeline import DEFAULT_CANDIDATES, BuildResult, finish
 from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.grounding.ground import GroundingResult, ground_graph, relation_satisfaction
 from stackitup_drake.relations import RelationGraph, graph_from_sketch

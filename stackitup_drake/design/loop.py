@@ -24,7 +24,7 @@ from typing import Callable
 import numpy as np
 
 from stackitup_drake.blocks import BlockLibrary, Structure
-from stackitup_drake.build.hidden import SupportSearch
+from stackitup_drake.design.hidden import SupportSearch
 from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.grounding.ground import ground_graph, relation_satisfaction
 from stackitup_drake.relations import TABLE, RelationGraph

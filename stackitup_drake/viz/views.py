@@ -6,13 +6,11 @@ Both are drawn with OpenCV from the boxes themselves, so they need no display or
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import cv2
 import numpy as np
 
 from stackitup_drake.blocks import BlockLibrary, Structure
-from stackitup_drake.io import write_bytes_atomic
 
 X, Y, Z = 0, 1, 2
 _GREY = (150, 150, 150)
@@ -137,10 +135,3 @@ def iso_view(structure: Structure, library: BlockLibrary, size: int = 560, margi
             c = px(np.array([centres[k, X], lo[k, Y], centres[k, Z]]))
             cv2.putText(img, "H", (int(c[0]) - 6, int(c[1]) + 6), cv2.FONT_HERSHEY_SIMPLEX, 0.6, _INK, 2, cv2.LINE_AA)
     return img
-
-
-def write_png(path: str | Path, image: np.ndarray) -> None:
-    ok, data = cv2.imencode(".png", image)
-    if not ok:
-        raise RuntimeError(f"could not encode {path}")
-    write_bytes_atomic(path, data.tobytes())

@@ -9,8 +9,6 @@ The re-simulation is the same deterministic run as FR3Station's (same plan, same
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 from pydrake.geometry import (
     ClippingRange,
@@ -28,6 +26,7 @@ from stackitup_drake.robot.planner import Plan
 from stackitup_drake.robot.scenario import Scenario
 from stackitup_drake.robot.station import build_station
 from stackitup_drake.robot.timeline import build_timeline
+from stackitup_drake.viz.images import rgb_to_bgr
 
 EYE = (0.7, -0.85, 0.7)  # m: in front of the build site, to the right, above (the viewer looks along +y)
 TARGET = (0.0, 0.18, 0.2)
@@ -53,7 +52,7 @@ def release_times(plan: Plan, scenario: Scenario) -> list[tuple[str, float]]:
 def build_snapshots(plan: Plan, scenario: Scenario, library: BlockLibrary | None,
                     moments: list[tuple[str, float]] | None = None, width: int = 640, height: int = 480,
                     X_WC: RigidTransform | None = None) -> list[tuple[str, np.ndarray]]:
-    """(caption, RGB image) at each moment (default: :func:`release_times`)."""
+    """(caption, BGR image) at each moment (default: :func:`release_times`)."""
     timeline = build_timeline(plan, scenario.hand_controller)
     station = build_station(scenario, plan.structure, plan.supply, timeline.arm, timeline.finger, library)
     station.scene_graph.AddRenderer("snapshots", MakeRenderEngineVtk(RenderEngineVtkParams()))
@@ -68,7 +67,7 @@ def build_snapshots(plan: Plan, scenario: Scenario, library: BlockLibrary | None
         simulator.AdvanceTo(t)
         query = station.scene_graph.get_query_output_port().Eval(context)
         image = query.RenderColorImage(camera, station.scene_graph.world_frame_id(), X_WC)
-        images.append((caption, np.array(image.data)[:, :, :3].copy()))
+        images.append((caption, rgb_to_bgr(image.data)))
     return images
 
 
@@ -85,11 +84,3 @@ def strip(images: list[tuple[str, np.ndarray]], columns: int = 4) -> np.ndarray:
         r, c = divmod(k, columns)
         out[r * h:(r + 1) * h, c * w:(c + 1) * w] = tile
     return out
-
-
-def write_png(path: str | Path, image: np.ndarray) -> None:
-    """Write an RGB image (build.views.write_png takes OpenCV's BGR)."""
-    import PIL.Image
-
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    PIL.Image.fromarray(image).save(path)

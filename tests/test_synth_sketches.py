@@ -12,7 +12,7 @@ import pytest
 
 from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.errors import LibraryError
-from stackitup_drake.sketch.render import PAPERS, STYLES, render_sketch, save_sketch
+from stackitup_drake.synth.sketches import PAPERS, STYLES, render_sketch, save_sketch
 
 BRIDGE = [
     ["column", -0.08, 0.0, -0.05, 0.10],

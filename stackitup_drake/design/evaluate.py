@@ -22,7 +22,7 @@ from tqdm import tqdm
 from stackitup_drake.blocks import BlockLibrary, Structure
 
 E2E = "end-to-end diffusion baseline"
-from stackitup_drake.build.pipeline import BuildResult, build_from_sketch
+from stackitup_drake.design.pipeline import BuildResult, build_from_sketch
 from stackitup_drake.errors import SketchError, StackitupError
 from stackitup_drake.io import read_json
 from stackitup_drake.metrics import centred_front_view

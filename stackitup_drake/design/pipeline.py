@@ -13,9 +13,11 @@ from pathlib import Path
 from typing import Callable
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
-from stackitup_drake.build.loop import MAX_ITERATIONS, GroundingRun, Iteration, ground_iteratively
-from stackitup_drake.build.order import assembly_order
-from stackitup_drake.build.views import beside_sketch, iso_view, write_png
+from stackitup_drake.design.loop import MAX_ITERATIONS, GroundingRun, Iteration, ground_iteratively
+from stackitup_drake.design.order import assembly_order
+from stackitup_drake.viz.detections import detections_image
+from stackitup_drake.viz.images import write_png
+from stackitup_drake.viz.views import beside_sketch, iso_view
 from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.io import staged_output, write_bytes_atomic, write_json_atomic
 from stackitup_drake.relations import RelationGraph, graph_from_sketch
@@ -73,8 +75,6 @@ class BuildResult:
         """Write everything atomically into ``out_dir``: structure.json, front_view.png (the sketch beside
         the result's front view), view3d.png and view3d.html (a Meshcat replay of the standing test),
         graph.svg (hidden blocks dashed), iterations.json, sketch.json and detections.png."""
-        from stackitup_drake.sketch.reader import detections_image
-
         out_dir = Path(out_dir)
         colors = {t.name: t.color for t in self.library}
         image = None if self.sketch.image is None else Path(self.sketch.image)
