@@ -27,6 +27,7 @@ from stackitup_drake.io import read_json
 _COLOR_RE = re.compile(r"^#[0-9a-fA-F]{6}$")
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
 DEFAULT_LIBRARY_RESOURCE = "default_library.json"
+X, Y, Z = 0, 1, 2  # axis indices: x right (the sketch's horizontal), y away from the viewer, z up
 
 
 @dataclass(frozen=True)

@@ -15,13 +15,12 @@ from stackitup_drake.errors import StructureError
 from stackitup_drake.stability import build_scene, lp_stability, simulate, validate_structure
 from stackitup_drake.stability.check import check_structure
 import stackitup_drake.stability.lp as lp_module
+from stackitup_drake.contacts import TABLE, support_contacts
 from stackitup_drake.stability.geometry import (
     HYDROELASTIC_MODULUS,
-    TABLE,
     block_masses,
     carried_loads,
     rest_heights,
-    support_contacts,
     upward_closure,
 )
 from stackitup_drake.metrics import stability_score

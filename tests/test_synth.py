@@ -7,7 +7,7 @@ import pytest
 
 from stackitup_drake import BlockLibrary
 from stackitup_drake.relations import ALL_RELATIONS, support_units
-from stackitup_drake.stability.geometry import interpenetrating_pairs
+from stackitup_drake.contacts import interpenetrating_pairs
 from stackitup_drake.stability.lp import lp_stability
 from stackitup_drake.synth.datasets import RelationDataset, build_datasets, examples_from_structure, load_datasets
 from stackitup_drake.synth.generator import WORKSPACE_HI, WORKSPACE_LO, GeneratorConfig, StructureGenerator

@@ -21,7 +21,7 @@ import numpy as np
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.robot.grasps import Grasp, hand_clear
 from stackitup_drake.robot.placement import flanked, side_gaps
-from stackitup_drake.stability.geometry import CONTACT_TOL, TABLE, support_contacts
+from stackitup_drake.contacts import CONTACT_TOL, TABLE, support_contacts
 from stackitup_drake.stability.lp import lp_stability
 
 _MAX_EXPANSIONS = 20000

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from stackitup_drake.robot.grasps import Grasp, hand_clear
-from stackitup_drake.stability.geometry import CONTACT_TOL
+from stackitup_drake.contacts import CONTACT_TOL
 
 SLIDE_CLEARANCE = 0.003  # m between a descending block and the placed blocks beside it
 SLIDE_FINGER_MARGIN = 0.001  # m the open fingers and the hand keep from placed blocks at the slid-out pose

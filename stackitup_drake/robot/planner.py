@@ -29,7 +29,8 @@ from stackitup_drake.robot.planning_scene import HELD_SHRINK, FixedBox, HeldBox,
 from stackitup_drake.robot.scenario import Scenario
 from stackitup_drake.robot.supply import supply_positions
 from stackitup_drake.robot.trajectories import Segment, TrajectoryError, chain, plan_segment
-from stackitup_drake.stability.geometry import TABLE, support_contacts, validate_structure
+from stackitup_drake.contacts import TABLE, support_contacts
+from stackitup_drake.stability.geometry import validate_structure
 from stackitup_drake.stability.lp import lp_stability
 from stackitup_drake.stability.sim import rest_positions
 

@@ -1,38 +1,23 @@
-"""Geometry shared by the two stability judges: masses, physical plausibility and support contacts.
-
-Blocks are axis-aligned boxes; the table top is the plane z = 0. A *support contact* is the overlap
-rectangle between a block's bottom face and the top face of a block (or the table) just below it.
-Side contacts are not support contacts: the LP treats vertical faces as frictionless, and the simulator
-leaves side-by-side blocks a 0.1 mm clearance so that they do not touch at rest.
-"""
+"""What the two stability judges share beyond the support contacts (stackitup_drake.contacts): masses,
+physical plausibility, the loads the contacts carry and the heights at which blocks rest."""
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 
 from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.contacts import PENETRATION_TOL, TABLE, Contacts, interpenetrating_pairs
 from stackitup_drake.errors import StructureError
 
 GRAVITY = 9.81
 # Pine-like wood, for blocks whose type is not in the library.
 DEFAULT_DENSITY = 600.0
-# A bottom face within 1 mm of a top face rests on it; overlaps of 1 mm or less in some axis are not
-# interpenetration (rounding in structure files and sketch grounding leaves sub-millimetre overlaps).
-CONTACT_TOL = 1e-3
-# A support rectangle narrower than this in x or y is no support: a block whose side is flush with a
-# neighbour's side overlaps its top face by a float-rounding sliver (1e-17 m), and the LP would lean on it
-# as on a line support, though the simulator's contact patch there has no area to push with.
-MIN_SUPPORT_WIDTH = 0.5e-3
-PENETRATION_TOL = 1e-3
 # The blocks' hydroelastic modulus in the simulator (sim.py); the LP models the compliance it brings.
 # Softer blocks lean: slender towers sway over as a whole (at 3e7 Pa, 3 of 150 random structures stood
 # in the LP and fell in the simulator, two of them 40 cm towers on 3 cm deep bars; 1e8 Pa holds all 3).
 # Stiffer needs a shorter step and more CPU than the 1 s per block budget (3e8 Pa at 1 ms: a 20-block
 # column drifts 6 mm at 1.9 s of CPU per block).
 HYDROELASTIC_MODULUS = 1e8
-TABLE = -1  # the `lower` index of a contact with the table
 _MAX_NAMED = 5  # how many offending blocks or pairs an error message lists
 
 
@@ -74,51 +59,6 @@ def validate_boxes(ids: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float =
         pairs = ", ".join(f"{ids[a]}-{ids[b]}" for a, b in zip(i[:_MAX_NAMED], j[:_MAX_NAMED]))
         more = f" and {len(i) - _MAX_NAMED} more" if len(i) > _MAX_NAMED else ""
         raise StructureError(f"blocks interpenetrate (overlap > {tol * 1000:g} mm in x, y and z): {pairs}{more}")
-
-
-def interpenetrating_pairs(
-    lo: np.ndarray, hi: np.ndarray, tol: float = PENETRATION_TOL
-) -> tuple[np.ndarray, np.ndarray]:
-    """Index pairs (i < j) of boxes whose overlap exceeds ``tol`` along all three axes."""
-    overlap = np.minimum(hi[:, None], hi[None]) - np.maximum(lo[:, None], lo[None])
-    hit = (overlap > tol).all(axis=2)
-    if np.count_nonzero(hit) == np.count_nonzero(np.diagonal(hit)):  # each box with itself only (usually)
-        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
-    return np.nonzero(np.triu(hit, k=1))
-
-
-@dataclass(frozen=True)
-class Contacts:
-    """K support rectangles: block ``upper[k]`` rests on block ``lower[k]`` (TABLE = -1) over the
-    rectangle ``lo[k]``..``hi[k]`` in (x, y). Indices are positions in ``structure.blocks``."""
-
-    upper: np.ndarray
-    lower: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.upper)
-
-
-def support_contacts(lo: np.ndarray, hi: np.ndarray, tol: float = CONTACT_TOL) -> Contacts:
-    """Support rectangles between bottom faces and the top faces within ``tol`` below or above them."""
-    xy_lo = np.maximum(lo[:, None, :2], lo[None, :, :2])  # [upper, lower]
-    xy_hi = np.minimum(hi[:, None, :2], hi[None, :, :2])
-    centre_z = (lo[:, 2] + hi[:, 2]) / 2
-    rests = (
-        (np.abs(lo[:, None, 2] - hi[None, :, 2]) <= tol)
-        & (centre_z[:, None] > centre_z[None, :])
-        & (xy_hi - xy_lo > MIN_SUPPORT_WIDTH).all(axis=2)
-    )
-    upper, lower = np.nonzero(rests)
-    on_table = np.nonzero(lo[:, 2] <= tol)[0]
-    return Contacts(
-        upper=np.concatenate([upper, on_table]),
-        lower=np.concatenate([lower, np.full(len(on_table), TABLE)]),
-        lo=np.concatenate([xy_lo[upper, lower], lo[on_table, :2]]).reshape(-1, 2),
-        hi=np.concatenate([xy_hi[upper, lower], hi[on_table, :2]]).reshape(-1, 2),
-    )
 
 
 def carried_loads(

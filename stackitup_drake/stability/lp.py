@@ -44,15 +44,13 @@ import highspy
 import numpy as np
 
 from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.contacts import TABLE, Contacts, support_contacts
 from stackitup_drake.stability.geometry import (
     DEFAULT_DENSITY,
     GRAVITY,
     HYDROELASTIC_MODULUS,
-    TABLE,
-    Contacts,
     block_masses,
     carried_loads,
-    support_contacts,
     upward_closure,
     validate_boxes,
 )

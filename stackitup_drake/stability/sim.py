@@ -38,13 +38,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.contacts import support_contacts
 from stackitup_drake.stability.geometry import (
     DEFAULT_DENSITY,
     HYDROELASTIC_MODULUS,
     block_masses,
     rest_heights,
     side_overlaps,
-    support_contacts,
     validate_structure,
 )
 
