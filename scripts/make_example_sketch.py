@@ -13,7 +13,7 @@ from pathlib import Path
 
 from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.io import write_json_atomic
-from stackitup_drake.sketch.render import render_sketch, save_sketch
+from stackitup_drake.synth.sketches import render_sketch, save_sketch
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "stackitup_drake" / "data" / "examples"
 SEED = 7

@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
 def evaluate(folder: Path, library_path: Path | None, model: E2EModel, seed: int, settle: str = "drop") -> int:
     """Per-sketch and mean resemblance / stability of the baseline on a folder with a manifest."""
     from stackitup_drake.baselines.e2e import build_e2e
-    from stackitup_drake.build.evaluate import load_manifest, sketch_resemblance
+    from stackitup_drake.design.evaluate import load_manifest, sketch_resemblance
 
     library = BlockLibrary.load(library_path or folder.parent / "library.json")
     rows = []
