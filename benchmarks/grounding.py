@@ -23,8 +23,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from stackitup_drake import defaults
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
-from stackitup_drake.cli import DEFAULT_SAMPLING_THREADS
 from stackitup_drake.grounding.refine import refine
 from stackitup_drake.diffusion.sampler import DEFAULT_LANGEVIN_STEPS, DEFAULT_LEVELS, RelationModels, sample_poses
 from stackitup_drake.grounding.ground import _instances, ground_graph, relation_satisfaction
@@ -115,12 +115,12 @@ def timing(args, library, models) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=200)
-    ap.add_argument("--candidates", type=int, default=16)
+    ap.add_argument("--candidates", type=int, default=defaults.CANDIDATES)
     ap.add_argument("--levels", type=int, default=DEFAULT_LEVELS)
     ap.add_argument("--langevin-steps", type=int, default=DEFAULT_LANGEVIN_STEPS)
     ap.add_argument("--timing-graphs", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=DEFAULT_SAMPLING_THREADS,
+    ap.add_argument("--threads", type=int, default=defaults.SAMPLING_THREADS,
                     help="torch threads (default: as `stackitup ground`)")
     ap.add_argument("--timing-only", action="store_true")
     ap.add_argument("--weights", help="trained models folder (default: the package's)")

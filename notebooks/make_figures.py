@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stackitup_drake import defaults
 from stackitup_drake.api import example_sketch_path
 from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.viz.detections import detections_image
@@ -32,7 +33,7 @@ from stackitup_drake.viz.snapshots import build_snapshots, strip
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "figures")
-    parser.add_argument("--candidates", type=int, default=16)
+    parser.add_argument("--candidates", type=int, default=defaults.CANDIDATES)
     parser.add_argument("--outputs", type=Path, default=Path("out/figures/example"),
                         help="where the full `simulate` outputs go (default: out/figures/example)")
     args = parser.parse_args()

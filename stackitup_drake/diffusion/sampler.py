@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from stackitup_drake import defaults
 from stackitup_drake.diffusion.composite import CompositeEps, InstanceBatch
 from stackitup_drake.diffusion.nets import RelationDenoiser, denormalise_poses, normalise_poses, normalise_sizes
 from stackitup_drake.diffusion.schedule import T, alpha_bar
@@ -114,7 +115,7 @@ def sample_poses(
     models: RelationModels,
     sizes_m: np.ndarray,
     instances: list[Instance],
-    candidates: int = 16,
+    candidates: int = defaults.CANDIDATES,
     levels: int = DEFAULT_LEVELS,
     langevin_steps: int = DEFAULT_LANGEVIN_STEPS,
     step_scale: float = 0.05,

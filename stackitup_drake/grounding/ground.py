@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stackitup_drake import defaults
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.grounding.refine import SLACK_WEIGHT, refine
 from stackitup_drake.diffusion.sampler import (
@@ -107,7 +108,7 @@ def ground_graph(
     graph: RelationGraph,
     library: BlockLibrary,
     models: RelationModels | None = None,
-    candidates: int = 16,
+    candidates: int = defaults.CANDIDATES,
     seed: int = 0,
     levels: int = DEFAULT_LEVELS,
     langevin_steps: int = DEFAULT_LANGEVIN_STEPS,
