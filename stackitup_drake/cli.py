@@ -11,7 +11,7 @@ import os
 import sys
 from pathlib import Path
 
-from stackitup_drake import __version__
+from stackitup_drake import __version__, defaults
 from stackitup_drake.errors import StackitupError
 
 EXIT_USER_ERROR = 2
@@ -262,7 +262,49 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_diagrams(args: argparse.Namespace) -> int:
     from stackitup_drake.systems.render import main as render_main
 
-    return render_main((["--out", str(args.out)] if args.out else []) + (["--check"] if args.check else []))
+    return render_main(["--out", str(args.out)] + (["--check"] if args.check else []))
+
+
+def _common_options() -> dict[str, argparse.ArgumentParser]:
+    """Options several commands share, each declared once (argparse parent parsers)."""
+
+    def parent() -> argparse.ArgumentParser:
+        return argparse.ArgumentParser(add_help=False)
+
+    common = {name: parent() for name in ("library", "seed", "weights", "threads", "grounding", "datasets",
+                                          "relations", "scenario")}
+    common["library"].add_argument("--library", type=Path, help="block library JSON (default: the shipped toy blocks)")
+    common["seed"].add_argument("--seed", type=int, default=defaults.SEED,
+                                help=f"random seed (default {defaults.SEED}; the same seed gives the same output)")
+    common["weights"].add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
+    common["threads"].add_argument(
+        "--threads", type=int,
+        help=f"torch threads for the diffusion sampling (default {defaults.SAMPLING_THREADS}, or OMP_NUM_THREADS "
+             "where set; the same seed and thread count give the same output)")
+    g = common["grounding"]
+    g.add_argument("--candidates", type=int, default=defaults.CANDIDATES,
+                   help=f"candidate structures sampled at once (K, default {defaults.CANDIDATES})")
+    common["datasets"].add_argument("--datasets", type=Path, default=Path("out/datasets"),
+                                    help="from `stackitup generate`")
+    common["relations"].add_argument("--relations", nargs="+", metavar="RELATION",
+                                     help="only these relations (default: all)")
+    common["scenario"].add_argument("--scenario", type=Path,
+                                    help="station scenario YAML (default: models/fr3/build_station.scenario.yaml)")
+    return common
+
+
+def _design_options() -> argparse.ArgumentParser:
+    """The forward-backward loop's options (`build`, `simulate`)."""
+    p = argparse.ArgumentParser(add_help=False)
+    p.add_argument("--max-iterations", type=int, default=defaults.MAX_ITERATIONS,
+                   help=f"forward-backward iterations at most (default {defaults.MAX_ITERATIONS})")
+    p.add_argument("--no-hidden-supports", action="store_true",
+                   help="the ablation: re-ground only, never add hidden blocks")
+    return p
+
+
+def _add_out(p: argparse.ArgumentParser, command: str) -> None:
+    p.add_argument("--out", type=Path, default=Path("out") / command, help=f"output folder (default: out/{command})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -272,96 +314,83 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    c = _common_options()
+    design = _design_options()
 
     p = sub.add_parser(
-        "parse",
+        "parse", parents=[c["library"]],
         help="read a sketch: typed blocks (sketch.json, detections.png) and its relation graph (graph.json, graph.svg)",
         description="Read a raster sketch (PNG/JPEG scan or photo) or a vector sketch (JSON list of boxes), find "
         "every drawn block, read its type, and extract the abstract relation graph G0.",
     )
     p.add_argument("sketch", nargs="?", type=Path, help="the sketch (default: the shipped example)")
-    p.add_argument("--library", type=Path, help="block library JSON (default: the shipped toy blocks)")
-    p.add_argument("--out", type=Path, default=Path("out/parse"), help="output folder (default: out/parse)")
+    _add_out(p, "parse")
     p.set_defaults(func=_cmd_parse)
 
     p = sub.add_parser(
-        "check",
+        "check", parents=[c["library"]],
         help="judge whether a structure stands: the static-equilibrium LP, or --sim for the Drake simulation",
         description="Print {stable, stability, falling, method, seconds} as JSON for a structure file whose "
-        "'blocks' are {id, type, size [w,l,h], position [x,y,z]} (centroids in metres, table top z = 0).",
+        "'blocks' are {id, type, size [w,l,h], position [x,y,z]} (centroids in metres, table top z = 0); the "
+        "library gives the masses.",
     )
     p.add_argument("structure", type=Path, help="structure JSON file")
     p.add_argument("--sim", action="store_true", help="simulate 2 s in Drake instead of the LP (slower, final)")
-    p.add_argument("--library", type=Path, help="block library for masses (default: the shipped toy blocks)")
     p.set_defaults(func=_cmd_check)
 
     p = sub.add_parser(
-        "generate",
+        "generate", parents=[c["library"], c["seed"]],
         help="generate stable structures from stability patterns and the per-relation training sets",
         description="Compose random stable structures from the 10 stability patterns and collect the positive "
         "examples of every relation. Ctrl-C keeps the finished batches.",
     )
-    p.add_argument("--out", type=Path, default=Path("out/datasets"), help="output folder (default: out/datasets)")
-    p.add_argument("--library", type=Path, help="block library (default: the shipped toy blocks)")
+    _add_out(p, "datasets")
     p.add_argument("--min-per-relation", type=int, default=5000, help="examples wanted per relation (default 5000)")
     p.add_argument("--max-structures", type=int, default=200_000, help="stop after this many structures")
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p.add_argument("--ray-address", help="run on this Ray cluster instead (e.g. 'auto' or 'ray://host:10001')")
     p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser(
-        "train",
+        "train", parents=[c["relations"], c["datasets"], c["seed"]],
         help="train the per-relation diffusion models on the generated datasets (seeded, resumable)",
         description="Train one denoiser per relation type. Interrupted runs resume from the checkpoints in "
         "--work-dir; finished weights go to --out (default: the package's weights folder).",
     )
-    p.add_argument("--relations", nargs="+", metavar="RELATION", help="only these relations (default: all)")
     p.add_argument("--steps", type=int,
                    help="optimiser steps per model (default, as shipped: 12000 for MLPs, 9000 for transformers, "
                         "24000 for supported-by-partially)")
     p.add_argument("--jobs", type=int, default=1, help="models trained at once, one process and thread each")
     p.add_argument("--batch-size", type=int, default=256)
     p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--datasets", type=Path, default=Path("out/datasets"), help="from `stackitup generate`")
     p.add_argument("--out", type=Path, help="weights folder (default: the package's)")
     p.add_argument("--work-dir", type=Path, default=Path("out/training"), help="checkpoints and loss logs")
     p.add_argument("--no-calibrate", action="store_true", help="skip calibrating the sampling temperatures")
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser(
-        "calibrate",
+        "calibrate", parents=[c["relations"], c["datasets"], c["weights"], c["seed"]],
         help="pick each model's single-relation sampling temperature on held-out validation examples",
         description="For each relation, sample its model at each temperature of "
         "diffusion/evaluate.py's TEMPERATURES on the validation half of the held-out structures and record "
         "the one whose raw samples satisfy the relation most often in the weights folder's sampling.json "
         "(`stackitup train` does this after training).",
     )
-    p.add_argument("--relations", nargs="+", metavar="RELATION", help="only these relations (default: all)")
-    p.add_argument("--datasets", type=Path, default=Path("out/datasets"), help="from `stackitup generate`")
-    p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
     p.add_argument("--n", type=int, default=CALIBRATION_EXAMPLES, help="validation examples per relation")
-    p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser(
-        "ground",
+        "ground", parents=[c["library"], c["grounding"], c["seed"], c["weights"], c["threads"]],
         help="ground a relation graph (graph.json from `parse`) to 3D poses with the diffusion models",
         description="Sample K candidate pose sets with the composed relation models (annealed ULA), refine "
         "each exactly, and write the best (stable first, then most relations kept) as DIR/structure.json.",
     )
     p.add_argument("graph", type=Path, help="relation graph JSON")
-    p.add_argument("--library", type=Path, help="block library (default: the shipped toy blocks)")
-    p.add_argument("--out", type=Path, default=Path("out/ground"), help="output folder (default: out/ground)")
-    p.add_argument("--candidates", type=int, default=16, help="candidate structures sampled at once (K)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
-    _add_threads(p)
+    _add_out(p, "ground")
     p.set_defaults(func=_cmd_ground)
 
     p = sub.add_parser(
-        "build",
+        "build", parents=[c["library"], c["seed"], c["grounding"], design, c["weights"], c["threads"]],
         help="sketch -> stable 3D structure with hidden supports (structure.json, pictures, 3D replay)",
         description="Read the sketch, extract its relation graph, ground it with the diffusion models, add "
         "hidden supports where it would fall (iterating until it stands), check it in a Drake simulation and "
@@ -369,97 +398,73 @@ def build_parser() -> argparse.ArgumentParser:
         "the final graph and the iteration log.",
     )
     p.add_argument("sketch", nargs="?", type=Path, help="raster or vector sketch (default: the shipped example)")
-    p.add_argument("--library", type=Path, help="block library JSON (default: the shipped toy blocks)")
-    p.add_argument("--out", type=Path, default=Path("out/build"), help="output folder (default: out/build)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (the same seed gives the same structure)")
-    p.add_argument("--candidates", type=int, default=16, help="candidate structures sampled at once (K)")
-    p.add_argument("--max-iterations", type=int, default=4, help="forward-backward iterations at most")
-    p.add_argument("--no-hidden-supports", action="store_true",
-                   help="the ablation: re-ground only, never add hidden blocks")
+    _add_out(p, "build")
     p.add_argument("--no-replay", action="store_true", help="skip the Meshcat HTML replay (faster)")
-    p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
-    _add_threads(p)
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser(
-        "evaluate",
+        "evaluate", parents=[c["seed"]],
         help="the paper's table over a folder of sketches with a manifest: resemblance and stability",
         description="Build every sketch listed in SKETCH_DIR/manifest.json with StackItUp, with the ablation "
         "without hidden supports and with the end-to-end diffusion baseline; print resemblance (to the manifest's intended boxes) and stability (Drake "
         "simulation), mean +- std, split by whether hidden supports are needed (the manifest's note).",
     )
     p.add_argument("sketch_dir", type=Path, help="folder with manifest.json and the sketches")
+    # --library with another default than the shared option's: the library beside the sketches
     p.add_argument("--library", type=Path,
                    help="block library (default: SKETCH_DIR/../library.json if present, else the shipped one)")
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, help="also write every build and evaluation.json here")
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser(
-        "execute",
+        "execute", parents=[c["scenario"], c["seed"]],
         help="simulate the FR3 building DIR/structure.json in Drake: execution.json, the plan, a Meshcat replay",
         description="Plan the build (assembly order, grasps, IK key poses, collision-free joint trajectories) and "
         "simulate the FR3 picking each block from the supply area and placing it. Writes DIR/execution.json "
         "{success, final_stability, blocks, sim_time_s, wall_time_s}, the plan for a real robot (DIR/plan.json, "
         "DIR/plan_trajectory.csv) and DIR/replay.html. A structure that cannot be built is an error naming the "
-        "reason and the blocks. Exit status 1 when the simulated build fails.",
+        "reason and the blocks. Exit status 1 when the simulated build fails. --seed seeds the IK random "
+        "restarts.",
     )
     p.add_argument("dir", type=Path, help="folder with structure.json (from `stackitup build`)")
+    # --library with another default than the shared option's: the library the structure was built with
     p.add_argument("--library", type=Path,
                    help="block library (default: the one in structure.json, else the shipped toy blocks)")
-    p.add_argument("--scenario", type=Path, help="station scenario YAML (default: models/fr3/build_station.scenario.yaml)")
     p.add_argument("--no-html", action="store_true", help="skip the Meshcat replay (faster)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the IK random restarts")
     p.set_defaults(func=_cmd_execute)
 
     p = sub.add_parser(
-        "simulate",
+        "simulate", parents=[c["library"], c["seed"], c["grounding"], design, c["scenario"], c["weights"],
+                             c["threads"]],
         help="the whole pipeline as one Drake Diagram run by a Simulator: sketch -> structure -> FR3 building it",
         description="Build the Diagram of LeafSystems (sketch to graph, diffusion grounding, stability judge, "
         "hidden-support update, assembly planner, IK and trajectory optimisation, FR3 station; see diagrams/"
         "pipeline.svg) and run it with a Simulator from the sketch to the built structure. Writes what `build` "
-        "and `execute` write. Exit status 1 when the simulated robot build fails.",
+        "and `execute` write. Exit status 1 when the simulated robot build fails. --seed seeds the grounding, "
+        "--robot-seed the IK random restarts.",
     )
     p.add_argument("sketch", nargs="?", type=Path, help="raster or vector sketch (default: the shipped example)")
-    p.add_argument("--library", type=Path, help="block library JSON (default: the shipped toy blocks)")
-    p.add_argument("--out", type=Path, default=Path("out/simulate"), help="output folder (default: out/simulate)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the grounding")
-    p.add_argument("--candidates", type=int, default=16, help="candidate structures sampled at once (K)")
-    p.add_argument("--max-iterations", type=int, default=4, help="forward-backward iterations at most")
-    p.add_argument("--no-hidden-supports", action="store_true",
-                   help="the ablation: re-ground only, never add hidden blocks")
+    _add_out(p, "simulate")
     p.add_argument("--no-robot", action="store_true", help="stop at the structure (what `build` writes)")
     p.add_argument("--no-replay", action="store_true", help="skip the Meshcat HTML replays (faster)")
-    p.add_argument("--scenario", type=Path, help="station scenario YAML (default: models/fr3/build_station.scenario.yaml)")
-    p.add_argument("--robot-seed", type=int, default=0, help="seed of the IK random restarts")
-    p.add_argument("--weights", type=Path, help="trained models folder (default: the package's)")
-    _add_threads(p)
+    p.add_argument("--robot-seed", type=int, default=defaults.SEED, help="seed of the IK random restarts")
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser(
         "diagrams",
-        help="render every Drake diagram to SVG (diagrams/*.svg), or --check that they are current",
+        help="render every Drake diagram to SVG (DIR/*.svg), or --check that they are current",
         description="Render the pipeline, design, stability-scene and FR3-station Diagrams with "
-        "GetGraphvizString and pydot into diagrams/NAME.dot and NAME.svg.",
+        "GetGraphvizString and pydot into DIR/NAME.dot and NAME.svg (DIR: --out, default diagrams/ of the "
+        "current directory; in a checkout, run it from the repository root).",
     )
-    p.add_argument("--out", type=Path, help="folder (default: the repository's diagrams/)")
-    p.add_argument("--check", action="store_true", help="exit 1 if a picture is out of date")
+    p.add_argument("--out", type=Path, default=Path("diagrams"),
+                   help="folder (default: diagrams/ of the current directory)")
+    p.add_argument("--check", action="store_true", help="exit 1 if a picture in --out is out of date")
     p.set_defaults(func=_cmd_diagrams)
     return parser
 
 
-# Sampling runs many small batches. Two torch threads ground a 10-block graph about 1.3x faster than one on
-# an idle machine and far slower on a busy one (the threads spin against other work), so the grounding
-# commands take --threads (default 2) and the evaluation, which is timed against the paper, one. Training
-# keeps torch's default. A seed gives the same output for the same thread count.
-_ONE_TORCH_THREAD = {"evaluate"}
-DEFAULT_SAMPLING_THREADS = 2
-
-
-def _add_threads(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--threads", type=int,
-                   help=f"torch threads for the diffusion sampling (default {DEFAULT_SAMPLING_THREADS}, or "
-                        "OMP_NUM_THREADS where set; the same seed and thread count give the same output)")
+_ONE_TORCH_THREAD = {"evaluate"}  # timed against the paper: one torch thread (see defaults.SAMPLING_THREADS)
 
 
 def _torch_threads(args: argparse.Namespace) -> int | None:
@@ -469,7 +474,7 @@ def _torch_threads(args: argparse.Namespace) -> int | None:
     if "OMP_NUM_THREADS" in os.environ:
         return None
     if hasattr(args, "threads"):
-        return DEFAULT_SAMPLING_THREADS
+        return defaults.SAMPLING_THREADS
     return 1 if args.command in _ONE_TORCH_THREAD else None
 
 

@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
 import pytest
 
 from stackitup_drake.systems import render
 
+DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"  # the repository's, passed explicitly
+
 
 def test_committed_diagrams_are_current():
-    problems = render.stale(render.DIAGRAMS_DIR)
+    problems = render.stale(DIAGRAMS)
     assert not problems, "run `python diagrams/render.py` and commit diagrams/:\n" + "\n".join(problems)
 
 

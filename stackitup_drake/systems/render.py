@@ -1,7 +1,10 @@
 """Pictures of the Diagrams (Drake's GetGraphvizString, drawn by Graphviz through pydot).
 
-    python diagrams/render.py            # or: stackitup diagrams
+    python diagrams/render.py            # the repository's diagrams/; or, from the repository root: stackitup diagrams
     python diagrams/render.py --check    # exit 1 if a committed picture is out of date
+
+The folder is always explicit (``--out DIR``, default ``diagrams/`` of the current directory): an installed
+package has no repository around it to find the pictures in.
 
 Each diagram is written as NAME.dot (the normalised Graphviz source) and NAME.svg (its drawing, which
 records the source's SHA-256 in a comment). Drake numbers the clusters and nodes by system ids, which
@@ -19,7 +22,6 @@ from typing import Callable
 
 import numpy as np
 
-DIAGRAMS_DIR = Path(__file__).resolve().parents[2] / "diagrams"
 _ID = re.compile(r"(?<![\w])(clusters|cluster|s|_)(\d+)")
 _EDGE = re.compile(r"^\S+ -> \S+")
 _HASH = re.compile(r"<!-- stackitup dot sha256: ([0-9a-f]{64}) -->")
@@ -121,7 +123,7 @@ def svg(dot: str) -> str:
     return f"{head}<!-- stackitup dot sha256: {_sha(dot)} -->\n{sep}{rest}"
 
 
-def render(out_dir: str | Path = DIAGRAMS_DIR) -> list[Path]:
+def render(out_dir: str | Path) -> list[Path]:
     """Write NAME.dot and NAME.svg for every diagram into ``out_dir``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -133,7 +135,7 @@ def render(out_dir: str | Path = DIAGRAMS_DIR) -> list[Path]:
     return written
 
 
-def stale(out_dir: str | Path = DIAGRAMS_DIR) -> list[str]:
+def stale(out_dir: str | Path) -> list[str]:
     """The diagrams whose committed picture in ``out_dir`` is missing or out of date, with why."""
     out_dir = Path(out_dir)
     problems = []
@@ -152,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
 
     parser = argparse.ArgumentParser(description="Render every Drake diagram of the project to SVG.")
-    parser.add_argument("--out", type=Path, default=DIAGRAMS_DIR, help=f"folder (default: {DIAGRAMS_DIR})")
+    parser.add_argument("--out", type=Path, default=Path("diagrams"),
+                        help="folder (default: diagrams/ of the current directory)")
     parser.add_argument("--check", action="store_true", help="only check that the pictures are current")
     args = parser.parse_args(argv)
     if args.check:
