@@ -21,13 +21,12 @@ from typing import Callable
 
 import numpy as np
 
-from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.blocks import X, Y, Z, Block, BlockLibrary, Structure
 from stackitup_drake.relations.geometric import GEOMETRIC_RELATIONS, group_holds
 from stackitup_drake.relations.margin import robust
 from stackitup_drake.relations.patterns import STABILITY_PATTERNS, support_units
 from stackitup_drake.relations.tolerances import EPS_REL
 
-X, Y, Z = 0, 1, 2
 # The build site on the table (structure frame, metres): the FR3 reaches it comfortably.
 WORKSPACE_LO = np.array([-0.3, -0.2, 0.0])
 WORKSPACE_HI = np.array([0.3, 0.2, 0.5])

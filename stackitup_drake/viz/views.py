@@ -10,9 +10,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.blocks import X, Y, Z, BlockLibrary, Structure
 
-X, Y, Z = 0, 1, 2
 _GREY = (150, 150, 150)
 _INK = (40, 40, 40)
 HIDDEN_ALPHA = 0.35
