@@ -74,6 +74,24 @@ def resting_on(lo: np.ndarray, hi: np.ndarray) -> list[set[int]]:
     return supports_of(support_contacts(lo, hi), len(lo))
 
 
+def footprint_overlaps(lo: np.ndarray, hi: np.ndarray, foot_lo, foot_hi) -> np.ndarray:
+    """(N,) whether each box's footprint overlaps the rectangle ``foot_lo``..``foot_hi`` (x, y) by more
+    than MIN_SUPPORT_WIDTH in both axes: what lies under (or over) a footprint."""
+    if not len(lo):
+        return np.zeros(0, dtype=bool)
+    d = np.minimum(hi[:, :2], np.asarray(foot_hi)[:2]) - np.maximum(lo[:, :2], np.asarray(foot_lo)[:2])
+    return (d > MIN_SUPPORT_WIDTH).all(axis=1)
+
+
+def contact_area(lo: np.ndarray, hi: np.ndarray, k: int, others) -> float:
+    """Area where the blocks ``others`` (indices) rest on block k or carry it (m^2)."""
+    contacts = support_contacts(lo, hi)
+    others = np.asarray(list(others), dtype=int)
+    pairs = ((contacts.upper == k) & np.isin(contacts.lower, others)) | (
+        (contacts.lower == k) & np.isin(contacts.upper, others))
+    return float(np.prod(contacts.hi[pairs] - contacts.lo[pairs], axis=1).sum())
+
+
 def interpenetrating_pairs(
     lo: np.ndarray, hi: np.ndarray, tol: float = PENETRATION_TOL
 ) -> tuple[np.ndarray, np.ndarray]:

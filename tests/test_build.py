@@ -13,13 +13,14 @@ import pytest
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.design.hidden import SupportSearch, failure_roots, shown_area
-from stackitup_drake.design.order import assembly_order
+from stackitup_drake.design.pipeline import robot_order
+from stackitup_drake.robot.planner import Planner
+from stackitup_drake.robot.scenario import load_scenario
 from stackitup_drake.sketch.regularise import regularise_front_boxes
 from stackitup_drake.stability.lp import lp_stability
 
 DATA = Path(__file__).resolve().parent / "data"
-_SHARED = Path(__file__).resolve().parents[2] / "shared" / "sketches"
-SKETCHES = _SHARED if (_SHARED / "dev" / "manifest.json").is_file() else DATA
+SKETCHES = DATA  # the suite's own sketches (../shared/sketches is a benchmark, not a fixture)
 DEV = SKETCHES / "dev"
 STRUCTURE_KEYS = {"sketch", "library", "stable", "stability", "blocks", "order", "graph"}
 BLOCK_KEYS = {"id", "type", "size", "position", "hidden", "sketch_box"}
@@ -130,19 +131,27 @@ def test_no_repair_when_the_library_cannot_fill_the_gap():
 # --- assembly order ----------------------------------------------------------------------------------
 
 
-def test_assembly_order_places_supports_first_and_counterweights_before_they_are_needed(dev_library):
+def test_build_writes_the_order_the_robot_plans(dev_library):
+    """structure.json's order is the planner's: with the hand's geometric grasps it is the order the
+    planner finds with the grasps it checked by IK; where no prefix-stable order exists, there is none."""
     lib = dev_library
+    left = _block(0, lib, "column", [-0.08, -0.015, 0.0])
+    right = _block(1, lib, "column", [0.05, -0.015, 0.0])
+    board = _block(2, lib, "board", [-0.09, -0.025, lib["column"].size[2]])
+    top = _block(3, lib, "cube_s", [-0.015, -0.015, lib["column"].size[2] + lib["board"].size[2]])
+    bridge = Structure([top, board, right, left])
+    order, problem = robot_order(bridge, lib)
+    assert problem is None and order.index(2) > max(order.index(0), order.index(1)) and order[-1] == 3
+    assert order == Planner(load_scenario(None), lib, seed=0).plan_assembly(bridge).order
+
     bar = _block(0, lib, "bar", [-0.06, -0.015, 0.0])
     board = _block(1, lib, "board", [-0.025, -0.025, 0.03])  # overhangs right: needs the weight on the left
     weight = _block(2, lib, "cube_l", [-0.025, -0.025, 0.05])
-    structure = Structure([weight, board, bar])
-    assert lp_stability(structure, lib).stable
-    order, self_supporting = assembly_order(structure, lib)
-    assert order[0] == 0 and set(order) == {0, 1, 2}
-    assert order.index(1) < order.index(2)  # a block goes down only after what it rests on
-    # the board alone on the bar falls, so no order keeps every partial structure standing
-    assert not lp_stability(Structure([bar, board]), lib).stable
-    assert self_supporting is False
+    cantilever = Structure([weight, board, bar])
+    assert lp_stability(cantilever, lib).stable
+    assert not lp_stability(Structure([bar, board]), lib).stable  # no prefix-stable order
+    order, problem = robot_order(cantilever, lib)
+    assert order is None and "no block can be added" in problem
 
 
 # --- stackitup build end to end ----------------------------------------------------------------------

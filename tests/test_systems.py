@@ -23,8 +23,7 @@ from stackitup_drake.systems import PipelineOptions, build_pipeline
 from stackitup_drake.systems.robot import AssemblyPlanner, FR3Station, MotionPlanner
 
 DATA = Path(__file__).resolve().parent / "data"
-_SHARED = Path(__file__).resolve().parents[2] / "shared" / "sketches"
-SKETCHES = _SHARED if (_SHARED / "dev" / "manifest.json").is_file() else DATA
+SKETCHES = DATA  # the suite's own sketches (../shared/sketches is a benchmark, not a fixture)
 LINTEL = SKETCHES / "dev" / "loose_lintel--marker.jpg"  # falls as drawn: one hidden pillar
 STACK2 = SKETCHES / "dev" / "stack2--marker.jpg"
 QUICK = PipelineOptions(candidates=2, robot=False)

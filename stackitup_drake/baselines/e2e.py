@@ -52,6 +52,7 @@ from torch import nn
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.diffusion.nets import SinusoidalTime, denormalise_poses, normalise_poses, normalise_sizes
 from stackitup_drake.diffusion.schedule import T, alpha_bar
+from stackitup_drake.contacts import footprint_overlaps
 from stackitup_drake.errors import StackitupError
 from stackitup_drake.sketch.model import Sketch
 
@@ -61,7 +62,6 @@ TRAIN_MAX_BLOCKS = 20  # structures with more visible blocks are left out of tra
 FRAME_MARGIN = 0.15  # the crop is the drawing's box grown by this fraction of its larger side on every side
 WEIGHTS_RESOURCE = ("data", "weights_e2e", "e2e_baseline.pt")
 SAMPLE_STEPS = 100  # DDIM steps at inference
-_SUPPORT_EPS = 1e-6
 
 
 # ------------------------------------------------------------------------------------------------ model
@@ -354,6 +354,7 @@ class E2EModel:
 
 SETTLE_MODES = ("drop", "snap")
 SNAP_TOL = 0.01  # "snap": a bottom within this of a support surface is put on it
+_CLASH_TOL = 1e-6  # "snap": a block overlapping one below by more than this in height is lifted onto it
 
 
 def settle(sizes: np.ndarray, positions: np.ndarray, mode: str = "drop") -> np.ndarray:
@@ -371,8 +372,7 @@ def settle(sizes: np.ndarray, positions: np.ndarray, mode: str = "drop") -> np.n
     lo, hi = pos - sizes / 2, pos + sizes / 2
     placed: list[int] = []
     for i in np.argsort(lo[:, 2], kind="stable"):
-        under = [j for j in placed
-                 if (np.minimum(hi[i, :2], hi[j, :2]) - np.maximum(lo[i, :2], lo[j, :2]) > _SUPPORT_EPS).all()]
+        under = [j for j in placed if footprint_overlaps(lo[j:j + 1], hi[j:j + 1], lo[i], hi[i])[0]]
         if mode == "drop":
             bottom = max([0.0] + [hi[j, 2] for j in under])
         else:
@@ -382,7 +382,7 @@ def settle(sizes: np.ndarray, positions: np.ndarray, mode: str = "drop") -> np.n
                 bottom = min(near, key=lambda z: abs(z - bottom))
             while True:
                 clash = [hi[j, 2] for j in under
-                         if hi[j, 2] > bottom + _SUPPORT_EPS and lo[j, 2] < bottom + sizes[i, 2] - _SUPPORT_EPS]
+                         if hi[j, 2] > bottom + _CLASH_TOL and lo[j, 2] < bottom + sizes[i, 2] - _CLASH_TOL]
                 if not clash:
                     break
                 bottom = max(clash)

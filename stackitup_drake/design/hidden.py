@@ -22,13 +22,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.blocks import X, Y, Z, Block, BlockLibrary, Structure
+from stackitup_drake.contacts import CONTACT_TOL, contact_area, footprint_overlaps, resting_on
 from stackitup_drake.stability.lp import lp_stability
 from stackitup_drake.synth.generator import WORKSPACE_HI, WORKSPACE_LO
 
-X, Y, Z = 0, 1, 2
 HEIGHT_TOL = 1e-3  # a column fills a gap when its height matches to within this (m)
-TOUCH_TOL = 1e-6
+# A proposed hidden block may touch the structure but not overlap it at all (a stricter test than the
+# judges' interpenetration tolerance: a hidden block is placed exactly, never rounded).
+OVERLAP_TOL = 1e-6
 
 
 @dataclass
@@ -57,36 +59,29 @@ def failure_roots(structure: Structure, falling: list[int]) -> list[int]:
     falling_set = set(falling)
     lo, hi = structure.lo_hi()
     index = {b.id: k for k, b in enumerate(structure.blocks)}
+    under = resting_on(lo, hi)
     roots = []
     for bid in falling:
         k = index[bid]
-        under = _supports(lo, hi, k)
-        if not any(structure.blocks[j].id in falling_set for j in under):
+        if not any(structure.blocks[j].id in falling_set for j in under[k]):
             roots.append(bid)
     return sorted(roots, key=lambda b: lo[index[b], Z])
 
 
 def _supports(lo: np.ndarray, hi: np.ndarray, k: int) -> list[int]:
-    touch = np.abs(lo[k, Z] - hi[:, Z]) < 1e-4
-    overlap = np.all(np.minimum(hi[:, :2], hi[k, :2]) - np.maximum(lo[:, :2], lo[k, :2]) > TOUCH_TOL, axis=1)
-    touch[k] = False
-    return np.flatnonzero(touch & overlap).tolist()
+    """The blocks block k rests on."""
+    return sorted(resting_on(lo, hi)[k])
 
 
 def _contact(target: Block, blocks: list[Block]) -> float:
-    """Area of the faces where ``blocks`` touch ``target`` from above or below."""
-    total = 0.0
-    for b in blocks:
-        if abs(b.hi[Z] - target.lo[Z]) < 1e-4 or abs(b.lo[Z] - target.hi[Z]) < 1e-4:
-            d = np.minimum(b.hi[:2], target.hi[:2]) - np.maximum(b.lo[:2], target.lo[:2])
-            total += float(np.prod(np.clip(d, 0, None)))
-    return total
+    """Area where ``blocks`` touch ``target`` from above or below."""
+    lo, hi = Structure([target, *blocks]).lo_hi()
+    return contact_area(lo, hi, 0, range(1, len(blocks) + 1))
 
 
 def _floor(lo: np.ndarray, hi: np.ndarray, foot_lo: np.ndarray, foot_hi: np.ndarray, below: float) -> float:
     """Height of the highest top face under the footprint at or below ``below`` (0: the table)."""
-    overlap = np.all(np.minimum(hi[:, :2], foot_hi) - np.maximum(lo[:, :2], foot_lo) > TOUCH_TOL, axis=1)
-    tops = hi[overlap & (hi[:, Z] <= below + 1e-6), Z]
+    tops = hi[footprint_overlaps(lo, hi, foot_lo, foot_hi) & (hi[:, Z] <= below + OVERLAP_TOL), Z]
     return float(tops.max()) if len(tops) else 0.0
 
 
@@ -95,23 +90,19 @@ def _collides(lo: np.ndarray, hi: np.ndarray, b_lo: np.ndarray, b_hi: np.ndarray
         return True
     if not len(lo):
         return False
-    return bool(np.any(np.all(np.minimum(hi, b_hi) - np.maximum(lo, b_lo) > TOUCH_TOL, axis=1)))
+    return bool(np.any(np.all(np.minimum(hi, b_hi) - np.maximum(lo, b_lo) > OVERLAP_TOL, axis=1)))
 
 
 def _lifted(structure: Structure, k: int, dz: float) -> Structure:
     """The structure with block k and everything resting on it (transitively) moved up by dz."""
-    lo, hi = structure.lo_hi()
+    under = resting_on(*structure.lo_hi())
     moving, frontier = {k}, [k]
     while frontier:
         j = frontier.pop()
-        on = np.flatnonzero(
-            (np.abs(lo[:, Z] - hi[j, Z]) < 1e-4)
-            & np.all(np.minimum(hi[:, :2], hi[j, :2]) - np.maximum(lo[:, :2], lo[j, :2]) > TOUCH_TOL, axis=1)
-        )
-        for m in on:
+        for m in (m for m, below in enumerate(under) if j in below):
             if m not in moving:
-                moving.add(int(m))
-                frontier.append(int(m))
+                moving.add(m)
+                frontier.append(m)
     blocks = []
     for n, b in enumerate(structure.blocks):
         if n in moving:
@@ -152,7 +143,7 @@ class SupportSearch:
         index = {b.id: k for k, b in enumerate(structure.blocks)}
         k = index[target]
         lo, hi = structure.lo_hi()
-        if _supports(lo, hi, k) or lo[k, Z] <= 1e-6:
+        if _supports(lo, hi, k) or lo[k, Z] <= CONTACT_TOL:
             columns = [(kind, blocks, structure) for kind, blocks in
                        [*self._pillars(lo, hi, k), *self._counterweights(lo, hi, k)]]
         else:  # floating: the drawn gap is rough, so the block may move down (or up) onto a column
@@ -199,7 +190,7 @@ class SupportSearch:
         """Columns of one or two blocks whose top meets block k's bottom: under either end, under its
         centre; flush with its back, centred, or flush with its front."""
         top_z = lo[k, Z]
-        if top_z <= 1e-6:
+        if top_z <= CONTACT_TOL:
             return
         kind = "pillar" if _supports(lo, hi, k) else "fill"
         for name, size in self.types:
@@ -223,7 +214,7 @@ class SupportSearch:
                         continue
                     u_lo = np.array([*(centre - under_size[:2] / 2), floor])
                     u_hi = u_lo + under_size
-                    if _floor(lo, hi, u_lo[:2], u_hi[:2], floor) > floor + 1e-6:
+                    if _floor(lo, hi, u_lo[:2], u_hi[:2], floor) > floor + OVERLAP_TOL:
                         continue
                     b_lo[Z] = floor + under_size[Z]
                     top_block = self._block(name, size, b_lo.copy())

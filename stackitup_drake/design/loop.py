@@ -18,7 +18,7 @@ iteration.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -26,7 +26,8 @@ import numpy as np
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.design.hidden import SupportSearch
 from stackitup_drake.diffusion.sampler import RelationModels
-from stackitup_drake.grounding.ground import ground_graph, relation_satisfaction
+from stackitup_drake.defaults import CANDIDATES, MAX_ITERATIONS, SEED
+from stackitup_drake.grounding.ground import GroundingResult, ground_graph, relation_satisfaction
 from stackitup_drake.relations import TABLE, RelationGraph
 from stackitup_drake.relations.graph import GraphBlock, graph_from_structure
 from stackitup_drake.stability.lp import lp_stability
@@ -34,7 +35,6 @@ from stackitup_drake.stability.sim import SimResult, simulate
 
 FAITHFUL_INIT_LEVEL = 150  # the first grounding starts from the sketch's layout noised to this level
 REGROUND_LEVEL = 50  # the next grounding starts from the repaired layout noised to this diffusion level
-MAX_ITERATIONS = 4
 
 
 @dataclass
@@ -43,7 +43,7 @@ class Iteration:
 
     index: int
     structure: Structure  # the grounding of G_t
-    stable: bool  # by the fast judge
+    stable: bool  # by the judge (the fast judge, then the simulation for what it finds standing)
     falling: list[int]
     satisfaction: float  # of the sketch's relations
     judge: str = "fast"  # which judge gave the verdict: "fast" (it falls) or "simulation"
@@ -62,10 +62,123 @@ class Iteration:
 class GroundingRun:
     structure: Structure
     graph: RelationGraph  # the final graph, hidden blocks included
-    stable: bool  # by the fast judge
+    stable: bool  # the kept iteration's verdict
     iterations: list[Iteration]
     stop_reason: str
     sim: SimResult | None = None  # the simulation verdict on ``structure`` when the loop ran it
+
+
+@dataclass(frozen=True)
+class GroundingRequest:
+    """What the grounding of one iteration needs: G_t and how to start the diffusion chains."""
+
+    graph: RelationGraph
+    seed: int
+    faithful: bool
+    init_m: np.ndarray | None = None  # (N, 3) centroids to start from (the repaired layout), else the sketch
+    init_level: int | None = None  # the diffusion level they are noised to (None: ground_graph's default)
+    iteration: int = 0
+    last_resort: bool = False  # the final grounding that lets blocks move until they stand
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The stability judge's verdict on one structure: the fast (LP) judge first, the Drake simulation for
+    what it finds standing."""
+
+    stable: bool
+    falling: list[int]
+    judge: str  # "fast" (it falls) or "simulation"
+    sim: SimResult | None = None
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class LoopState:
+    """Where the forward-backward loop stands: the next grounding to run (G_t inside it), the iterations so
+    far and, once the loop is over, its run."""
+
+    request: GroundingRequest | None = None
+    sketch_relations: tuple = ()
+    next_id: int = 0
+    iterations: tuple[Iteration, ...] = ()
+    run: GroundingRun | None = None  # set when the loop is over
+
+
+def ground_request(request: GroundingRequest, library: BlockLibrary, models: RelationModels,
+                   candidates: int = CANDIDATES) -> GroundingResult:
+    """The forward step: ground G_t as the request says."""
+    level = {} if request.init_level is None else {"init_level": request.init_level}
+    return ground_graph(request.graph, library, models, candidates=candidates, seed=request.seed,
+                        faithful=request.faithful, init_m=request.init_m, **level)
+
+
+def judge(structure: Structure, library: BlockLibrary) -> Verdict:
+    """The fast judge first; what it finds standing is checked in the Drake simulation (the final word)."""
+    start = time.perf_counter()
+    fast = lp_stability(structure, library, validate=False)
+    if not fast.stable:
+        return Verdict(False, list(fast.falling), "fast", None, time.perf_counter() - start)
+    sim = simulate(structure, library, validate=False)
+    return Verdict(sim.stable, list(sim.falling), "simulation", sim, time.perf_counter() - start)
+
+
+@dataclass(frozen=True)
+class ForwardBackward:
+    """The loop's policy, shared by :func:`ground_iteratively` and the Diagram's HiddenSupportUpdate: which
+    grounding comes first, and, given a grounding and its verdict, the next state.
+
+    Seeds: iteration t grounds with ``seed + t``, the last resort with ``seed + max_iterations``. The first
+    grounding starts from the sketch noised to FAITHFUL_INIT_LEVEL; a grounding after a repair from the
+    repaired layout noised to REGROUND_LEVEL. After ``max_iterations`` (or when no pattern helps) the last
+    resort lets blocks move until they stand, and the run keeps the iteration with the fewest falling
+    blocks."""
+
+    library: BlockLibrary
+    available: frozenset[str]
+    seed: int = SEED
+    max_iterations: int = MAX_ITERATIONS
+    hidden_supports: bool = True
+
+    def start(self, graph: RelationGraph) -> LoopState:
+        if self.max_iterations > 0:
+            request = GroundingRequest(graph, self.seed, True, None,
+                                       FAITHFUL_INIT_LEVEL if self.hidden_supports else None)
+        else:  # no forward-backward iterations: only the last grounding
+            request = GroundingRequest(graph, self.seed + self.max_iterations, False, None, None, 0, True)
+        next_id = max((b.id for b in graph.blocks), default=-1) + 1
+        return LoopState(request, tuple(graph.relations), next_id)
+
+    def advance(self, state: LoopState, structure: Structure, verdict: Verdict, started: float) -> LoopState:
+        """Record the grounding of ``state.request`` and its verdict; stop if it stands, else add hidden
+        supports where blocks fall and request the grounding of G_{t+1}. ``started`` (time.perf_counter)
+        is when this iteration's grounding began, for its time in the log."""
+        request = state.request
+        t = request.iteration
+        step = Iteration(t, structure, not verdict.falling, list(verdict.falling),
+                         relation_satisfaction(structure, list(state.sketch_relations)), judge=verdict.judge)
+        iterations = [*state.iterations, step]
+        graph, next_id, new, run = request.graph, state.next_id, None, None
+        if request.last_resort:
+            run = last_resort_run(iterations, graph, verdict.sim)
+        elif step.stable:
+            run = GroundingRun(structure, graph, True, iterations, f"stable after {t + 1} iteration(s)", verdict.sim)
+        else:
+            init, level = request.init_m, request.init_level
+            if self.hidden_supports:
+                graph, repaired_init, next_id = backward_step(step, graph, self.library, next_id,
+                                                              set(self.available))
+                if repaired_init is not None:
+                    init, level = repaired_init, REGROUND_LEVEL
+            if t + 1 >= self.max_iterations or (self.hidden_supports and not step.added):
+                # Last resort: let the blocks move until they stand (the ablation's grounding) on the final graph.
+                new = GroundingRequest(graph, self.seed + self.max_iterations, False, init,
+                                       level if init is not None else None, t + 1, True)
+            else:
+                new = GroundingRequest(graph, self.seed + t + 1, self.hidden_supports, init, level, t + 1)
+        step.seconds = time.perf_counter() - started
+        return replace(state, request=new if run is None else request, next_id=next_id,
+                       iterations=tuple(iterations), run=run)
 
 
 def ground_iteratively(
@@ -73,49 +186,22 @@ def ground_iteratively(
     library: BlockLibrary,
     models: RelationModels | None = None,
     *,
-    seed: int = 0,
-    candidates: int = 16,
+    seed: int = SEED,
+    candidates: int = CANDIDATES,
     max_iterations: int = MAX_ITERATIONS,
     hidden_supports: bool = True,
     progress: Callable[[Iteration], None] | None = None,
 ) -> GroundingRun:
     models = models or RelationModels()
-    sketch_relations = list(graph.relations)
-    available = set(models.available())
-    iterations: list[Iteration] = []
-    init, level = None, (FAITHFUL_INIT_LEVEL if hidden_supports else None)
-    next_id = max(b.id for b in graph.blocks) + 1
-    for t in range(max_iterations):
+    policy = ForwardBackward(library, frozenset(models.available()), seed, max_iterations, hidden_supports)
+    state = policy.start(graph)
+    while state.run is None:
         started = time.perf_counter()
-        faithful = hidden_supports or t == 0
-        grounded = ground_graph(
-            graph, library, models, candidates=candidates, seed=seed + t,
-            faithful=faithful,
-            init_m=init, **({"init_level": level} if level is not None else {}),
-        )
-        step, sim = _judge(t, grounded.structure, library, sketch_relations)
-        iterations.append(step)
-        if step.stable:
-            step.seconds = time.perf_counter() - started
-            _report(progress, step)
-            return GroundingRun(step.structure, graph, True, iterations, f"stable after {t + 1} iteration(s)", sim)
-        if hidden_supports:
-            graph, repaired_init, next_id = backward_step(step, graph, library, next_id, available)
-            if repaired_init is not None:
-                init, level = repaired_init, REGROUND_LEVEL
-        step.seconds = time.perf_counter() - started
-        _report(progress, step)
-        if hidden_supports and not step.added:
-            break  # nothing the patterns suggest makes it stand
-    # Last resort: let the blocks move until they stand (the ablation's grounding) on the final graph.
-    started = time.perf_counter()
-    grounded = ground_graph(graph, library, models, candidates=candidates, seed=seed + max_iterations,
-                            **({"init_m": init, "init_level": level} if init is not None else {}))
-    step, sim = _judge(len(iterations), grounded.structure, library, sketch_relations)
-    step.seconds = time.perf_counter() - started
-    iterations.append(step)
-    _report(progress, step)
-    return last_resort_run(iterations, graph, sim)
+        grounded = ground_request(state.request, library, models, candidates)
+        state = policy.advance(state, grounded.structure, judge(grounded.structure, library), started)
+        if progress is not None:
+            progress(state.iterations[-1])
+    return state.run
 
 
 def backward_step(step: Iteration, graph: RelationGraph, library: BlockLibrary, next_id: int,
@@ -144,23 +230,6 @@ def last_resort_run(iterations: list[Iteration], graph: RelationGraph, sim: SimR
     reason = ("stable after moving blocks to stand" if step.stable
               else f"not stable after {len(iterations)} iterations")
     return GroundingRun(best.structure, graph, best.stable, iterations, reason, sim if best is step else None)
-
-
-def _judge(t: int, structure: Structure, library: BlockLibrary, sketch_relations) -> tuple[Iteration, SimResult | None]:
-    """The fast judge first; what it finds standing is checked in the Drake simulation (the final word)."""
-    verdict = lp_stability(structure, library, validate=False)
-    falling, sim = verdict.falling, None
-    if verdict.stable:
-        sim = simulate(structure, library, validate=False)
-        falling = sim.falling
-    step = Iteration(t, structure, not falling, falling, relation_satisfaction(structure, sketch_relations),
-                     judge="simulation" if sim is not None else "fast")
-    return step, sim
-
-
-def _report(progress, step: Iteration) -> None:
-    if progress is not None:
-        progress(step)
 
 
 def with_hidden_supports(graph: RelationGraph, repaired: Structure, available: set[str]) -> RelationGraph:

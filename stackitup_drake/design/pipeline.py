@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Callable
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
-from stackitup_drake.design.loop import MAX_ITERATIONS, GroundingRun, Iteration, ground_iteratively
-from stackitup_drake.design.order import assembly_order
+from stackitup_drake.defaults import CANDIDATES, MAX_ITERATIONS, SEED
+from stackitup_drake.design.loop import GroundingRun, Iteration, ground_iteratively
 from stackitup_drake.viz.detections import detections_image
 from stackitup_drake.viz.images import write_png
 from stackitup_drake.viz.views import beside_sketch, iso_view
@@ -23,9 +23,6 @@ from stackitup_drake.io import staged_output, write_bytes_atomic, write_json_ato
 from stackitup_drake.relations import RelationGraph, graph_from_sketch
 from stackitup_drake.sketch import Sketch
 from stackitup_drake.stability.sim import SimResult, rest_positions, simulate
-
-DEFAULT_CANDIDATES = 16
-
 
 @dataclass
 class BuildResult:
@@ -36,8 +33,8 @@ class BuildResult:
     run: GroundingRun
     structure: Structure  # the final structure, blocks resting exactly on their supports
     sim: SimResult  # the simulation judge's verdict (the final word)
-    order: list[int]
-    self_supporting_order: bool
+    order: list[int] | None  # the robot's assembly order (robot/order.py); None where it has none
+    order_problem: str | None  # why there is no order
     seed: int
     hidden_supports: bool
     seconds: float
@@ -66,7 +63,7 @@ class BuildResult:
             "stop_reason": self.run.stop_reason,
             "fast_judge_stable": self.run.stable,
             "simulation": {"stable": self.sim.stable, "stability": self.sim.stability, "falling": self.sim.falling},
-            "order_self_supporting": self.self_supporting_order,
+            "order_problem": self.order_problem,
             "seconds": round(self.seconds, 2),
             "iterations": [it.to_dict() for it in self.run.iterations],
         }
@@ -116,9 +113,10 @@ def describe_iteration(step: Iteration) -> str:
 
 
 def finish(run: GroundingRun, sketch: Sketch, library: BlockLibrary,
-           say: Callable[[str], None]) -> tuple[Structure, SimResult, list[int], bool]:
+           say: Callable[[str], None]) -> tuple[Structure, SimResult, list[int] | None, str | None]:
     """The grounded structure with the sketch's boxes on its visible blocks, settled onto its supports,
-    its simulation verdict (the loop's when it ran one) and an assembly order."""
+    its simulation verdict (the loop's when it ran one), and the robot's assembly order (or why it has
+    none)."""
     boxes = {b.id: b.box_px for b in sketch.boxes}
     structure = settled(Structure([
         Block(b.id, b.type, b.size, b.position, b.hidden, None if b.hidden else boxes.get(b.id))
@@ -128,10 +126,24 @@ def finish(run: GroundingRun, sketch: Sketch, library: BlockLibrary,
     if sim is None:
         say("simulating the result in Drake ...")
         sim = simulate(structure, library, validate=False)
-    order, self_supporting = assembly_order(structure, library)
+    order, problem = robot_order(structure, library)
     say(f"{'stable' if sim.stable else 'NOT stable'} in simulation: {sim.stability:.0%} of "
         f"{len(structure)} blocks stay ({sum(b.hidden for b in structure.blocks)} hidden)")
-    return structure, sim, order, self_supporting
+    if problem:
+        say(f"no assembly order for the robot: {problem}")
+    return structure, sim, order, problem
+
+
+def robot_order(structure: Structure, library: BlockLibrary) -> tuple[list[int] | None, str | None]:
+    """The ids in the order the FR3 places them (robot/order.py, with the hand's geometric grasps), or
+    None and the reason."""
+    from stackitup_drake.robot.order import BuildabilityError, assembly_order
+
+    try:
+        steps = assembly_order(structure, library)
+    except BuildabilityError as exc:
+        return None, exc.detail
+    return [structure.blocks[s.index].id for s in steps], None
 
 
 def build_from_graph(
@@ -140,9 +152,9 @@ def build_from_graph(
     graph: RelationGraph,
     library: BlockLibrary,
     *,
-    seed: int = 0,
+    seed: int = SEED,
     hidden_supports: bool = True,
-    candidates: int = DEFAULT_CANDIDATES,
+    candidates: int = CANDIDATES,
     max_iterations: int = MAX_ITERATIONS,
     models: RelationModels | None = None,
     progress: Callable[[str], None] | None = None,
@@ -152,8 +164,8 @@ def build_from_graph(
     run = ground_iteratively(graph, library, models, seed=seed, candidates=candidates,
                              max_iterations=max_iterations, hidden_supports=hidden_supports,
                              progress=lambda step: say(describe_iteration(step)))
-    structure, sim, order, self_supporting = finish(run, sketch, library, say)
-    return BuildResult(source, sketch, library, graph, run, structure, sim, order, self_supporting, seed,
+    structure, sim, order, problem = finish(run, sketch, library, say)
+    return BuildResult(source, sketch, library, graph, run, structure, sim, order, problem, seed,
                        hidden_supports, time.perf_counter() - started)
 
 

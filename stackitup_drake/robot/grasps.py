@@ -64,6 +64,11 @@ class Grasp:
         return self.opening / 2
 
 
+def natural_yaw(base_xy, p) -> float:
+    """The hand's yaw at the ready posture with joint 1 turned towards ``p`` (see :func:`candidate_grasps`)."""
+    return float(np.arctan2(p[1] - base_xy[1], p[0] - base_xy[0]))
+
+
 def grasp_height(size) -> float:
     """TCP height above the block centre: GRASP_DEPTH below the top, or the centre of a thin block."""
     h = float(size[2])

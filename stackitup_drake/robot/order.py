@@ -1,6 +1,8 @@
-"""The assembly order: a sequence in which every intermediate structure stands (the LP judge) and every
-block can be set down from above with its grasp, the fingers and the hand clear of the blocks already
-there.
+"""The assembly order, the one the package has: a sequence in which every intermediate structure stands
+(the LP judge) and every block can be set down from above with its grasp, the fingers and the hand clear
+of the blocks already there. `build` writes it into structure.json and `execute` follows it; the planner
+passes the grasps it has checked by inverse kinematics, `build` the hand's geometric grasps (the same
+wherever the arm reaches every block).
 
 A block can be added once all blocks it rests on are in place, nothing already placed lies above its
 footprint, and one of its grasps leaves both fingers and the hand body ``FINGER_MARGIN`` clear of every
@@ -19,13 +21,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from stackitup_drake.blocks import BlockLibrary, Structure
-from stackitup_drake.robot.grasps import Grasp, hand_clear
+from stackitup_drake.contacts import CONTACT_TOL, footprint_overlaps, resting_on
+from stackitup_drake.robot.grasps import Grasp, candidate_grasps, hand_clear, natural_yaw
 from stackitup_drake.robot.placement import flanked, side_gaps
-from stackitup_drake.contacts import CONTACT_TOL, TABLE, support_contacts
 from stackitup_drake.stability.lp import lp_stability
 
 _MAX_EXPANSIONS = 20000
-_XY_TOL = 1e-4  # footprints overlapping by less than this only touch
 
 
 class BuildabilityError(Exception):
@@ -45,15 +46,31 @@ class Step:
     grasp: Grasp
 
 
+def geometric_grasps(structure: Structure, base_xy) -> list[list[Grasp]]:
+    """Per block, the hand's top-down grasps that fit it (no reachability check), turned towards the arm."""
+    centres = [b.position for b in structure.blocks]
+    return [candidate_grasps(b.size, natural_yaw(base_xy, c)) for b, c in zip(structure.blocks, centres)]
+
+
+def default_base_xy() -> np.ndarray:
+    """Where the shipped station has the FR3's base (x, y)."""
+    from stackitup_drake.robot.scenario import load_scenario
+
+    return load_scenario().base_translation()[:2]
+
+
 def assembly_order(
-    structure: Structure, library: BlockLibrary | None, grasps: list[list[Grasp]], base_xy: np.ndarray
+    structure: Structure, library: BlockLibrary | None = None, grasps: list[list[Grasp]] | None = None,
+    base_xy: np.ndarray | None = None,
 ) -> list[Step]:
-    """Steps (block index, grasp) building ``structure``; ``grasps[i]`` are block i's reachable grasps,
-    best first. Raises BuildabilityError(no_stable_order) with the blocks that could not be added."""
+    """Steps (block index, grasp) building ``structure``. ``grasps[i]`` are block i's reachable grasps,
+    best first (default: :func:`geometric_grasps`); ``base_xy`` where the arm stands (default: the shipped
+    station's). Raises BuildabilityError(no_stable_order) with the blocks that could not be added."""
     n = len(structure)
+    base_xy = default_base_xy() if base_xy is None else np.asarray(base_xy, float)
+    grasps = geometric_grasps(structure, base_xy) if grasps is None else grasps
     lo, hi = structure.lo_hi()
-    contacts = support_contacts(lo, hi)
-    supports = [set(contacts.lower[(contacts.upper == i) & (contacts.lower != TABLE)].tolist()) for i in range(n)]
+    supports = resting_on(lo, hi)
     distance = np.linalg.norm((lo[:, :2] + hi[:, :2]) / 2 - base_xy, axis=1)
     gaps = side_gaps(lo, hi)
 
@@ -79,10 +96,11 @@ def assembly_order(
             return None, f"rests on {', '.join(str(structure.blocks[j].id) for j in sorted(supports[i] - set(placed)))}"
         if placed:
             p = np.array(placed)
-            xy = (np.minimum(hi[p, :2], hi[i, :2]) - np.maximum(lo[p, :2], lo[i, :2]) > _XY_TOL).all(axis=1)
-            above = xy & (hi[p, 2] > lo[i, 2] + CONTACT_TOL)
+            above = footprint_overlaps(lo[p], hi[p], lo[i], hi[i]) & (hi[p, 2] > lo[i, 2] + CONTACT_TOL)
             if above.any():
                 return None, f"lies under block {structure.blocks[p[above][0]].id}"
+        if not grasps[i]:
+            return None, "no top-down grasp fits it (wider than the hand opens, or thinner than its pads)"
         grasp = next((g for g in grasps[i] if hand_clear(g, (lo[i] + hi[i]) / 2, lo[placed], hi[placed])), None)
         if grasp is None:
             return None, "no room for the fingers or the hand, grasping across x or y"

@@ -21,7 +21,7 @@ from pydrake.math import RigidTransform
 
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.robot import fr3_model as fr3
-from stackitup_drake.robot.grasps import PLACE_DROP, Grasp, candidate_grasps
+from stackitup_drake.robot.grasps import PLACE_DROP, Grasp, candidate_grasps, natural_yaw
 from stackitup_drake.robot.ik import full_q, solve_ik
 from stackitup_drake.robot.order import BuildabilityError, Step, assembly_order
 from stackitup_drake.robot.placement import side_gaps, slide_offset, slot_walls
@@ -94,15 +94,10 @@ class Assembly:
         return [self.structure.blocks[s.index].id for s in self.steps]
 
 
-def _natural_yaw(base_xy: np.ndarray, p: np.ndarray) -> float:
-    """The hand's yaw at the ready posture with joint 1 turned towards ``p`` (see grasps.candidate_grasps)."""
-    return float(np.arctan2(p[1] - base_xy[1], p[0] - base_xy[0]))
-
-
 def _seed_towards(base_xy: np.ndarray, p: np.ndarray, grasp: Grasp) -> np.ndarray:
     """The ready posture turned towards ``p`` with the wrist at the grasp's yaw: a good IK start."""
     q = np.array(fr3.Q_READY)
-    phi = _natural_yaw(base_xy, p)
+    phi = natural_yaw(base_xy, p)
     q[0] = np.clip(np.angle(np.exp(1j * (phi + np.pi / 2))), fr3.FR3_POSITION_LOWER[0], fr3.FR3_POSITION_UPPER[0])
     q[6] = fr3.Q_READY[6] - np.angle(np.exp(1j * (grasp.yaw - phi)))
     return q
@@ -128,7 +123,7 @@ class Planner:
         empty = build_planning_scene(self.scenario, [])
         ungraspable, unreachable, result = [], [], []
         for block, start, goal in zip(structure.blocks, supply, goals):
-            grasps = candidate_grasps(block.size, _natural_yaw(self.base_xy, goal))
+            grasps = candidate_grasps(block.size, natural_yaw(self.base_xy, goal))
             if not grasps:
                 ungraspable.append(block.id)
             ok = []

@@ -37,8 +37,9 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, Leaf
 from pydrake.systems.primitives import ConstantValueSource
 
 from stackitup_drake.blocks import BlockLibrary
-from stackitup_drake.design.loop import MAX_ITERATIONS, Iteration
-from stackitup_drake.design.pipeline import DEFAULT_CANDIDATES, BuildResult, describe_iteration
+from stackitup_drake.defaults import CANDIDATES, MAX_ITERATIONS
+from stackitup_drake.design.loop import Iteration
+from stackitup_drake.design.pipeline import BuildResult, describe_iteration
 from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.errors import StackitupError
 from stackitup_drake.systems.design import (
@@ -58,7 +59,7 @@ class PipelineOptions:
     """The settings of `stackitup build` and `stackitup execute`."""
 
     seed: int = 0
-    candidates: int = DEFAULT_CANDIDATES
+    candidates: int = CANDIDATES
     max_iterations: int = MAX_ITERATIONS
     hidden_supports: bool = True
     robot: bool = True  # plan and simulate the FR3 build; False stops at the structure
