@@ -35,6 +35,20 @@ SIGMA_LOG = 0.15
 COLOUR_MATCH_MAX = 22.0
 NEUTRAL_CHROMA = 14.0  # an outline less colourful than this is dark ink / pencil, unless a library colour is close
 NEUTRAL_MATCH_MAX = 12.0  # ... within this
+LIB_NEUTRAL_CHROMA = 2 * NEUTRAL_CHROMA  # a library colour this unsaturated (navy, charcoal) may label dark ink
+# Colour confidence 1 - exp(-(d2 - d1) / COLOUR_CONF_MARGIN), times exp(-max(0, d1 - COLOUR_CONF_FREE) /
+# COLOUR_CONF_DECAY) (d1, d2: distance to the nearest and the second-nearest library colour): high when the
+# runner-up is clearly further than the match; a match within COLOUR_CONF_FREE (the scanned outlines lie
+# within ~8 of their colour) costs nothing, a farther one loses confidence slowly.
+COLOUR_CONF_MARGIN, COLOUR_CONF_FREE, COLOUR_CONF_DECAY = 8.0, 10.0, 20.0
+# One colour on every box reads as a coloured pen (shape mode) when the free shape fit is cheaper than that
+# one type by more than this: 2 cost units, or half a unit per box for larger sketches.
+PEN_COST_MARGIN, PEN_COST_PER_BOX = 2.0, 0.5
+# Scale search: a grid over log-scale in steps of a tenth of SIGMA_LOG (fine against the cost's width),
+# padded by three SIGMA_LOG past the implied scales; then at most REFINE_ROUNDS IRLS rounds, until the
+# log-scale moves by less than REFINE_TOL.
+SCALE_STEPS_PER_SIGMA, SCALE_PAD_SIGMAS = 10, 3
+REFINE_ROUNDS, REFINE_TOL = 8, 1e-6
 
 
 @dataclass
@@ -154,8 +168,9 @@ def fit_types(
     implied = (log_t[None, :, :] - log_wh[:, None, :]).ravel()
     if scale_prior is not None:
         implied = np.append(implied, np.log(scale_prior[0]))
-    step = SIGMA_LOG / 10
-    u = np.arange(implied.min() - 3 * SIGMA_LOG, implied.max() + 3 * SIGMA_LOG + step, step)
+    step = SIGMA_LOG / SCALE_STEPS_PER_SIGMA
+    u = np.arange(implied.min() - SCALE_PAD_SIGMAS * SIGMA_LOG, implied.max() + SCALE_PAD_SIGMAS * SIGMA_LOG + step,
+                  step)
     cost = _pair_costs(log_wh, log_t, u)  # (G, N, T)
     fixed = np.zeros(len(u))
     if (~free).any():
@@ -169,7 +184,7 @@ def fit_types(
 
     # Refine: alternate type choice and the robust (IRLS) least-squares scale.
     uu = float(u[g])
-    for _ in range(8):
+    for _ in range(REFINE_ROUNDS):
         c = _pair_costs(log_wh, log_t, np.array([uu]))[0]
         t_idx = np.where(free, c.argmin(axis=1), kidx)
         r = log_t[t_idx] - log_wh  # u that would fit each dimension exactly
@@ -179,7 +194,7 @@ def fit_types(
             wp = (SIGMA_LOG / scale_prior[1]) ** 2
             num, den = num + wp * np.log(scale_prior[0]), den + wp
         new = num / den
-        if abs(new - uu) < 1e-6:
+        if abs(new - uu) < REFINE_TOL:
             break
         uu = new
     c = _pair_costs(log_wh, log_t, np.array([uu]))[0]
@@ -235,7 +250,7 @@ def assign_types(
     dbest = d[np.arange(n), best]
     neutral = chroma < NEUTRAL_CHROMA
     # A neutral (grey/black) outline is labelled only by a close library colour that is itself near-neutral.
-    lib_neutral = np.hypot(lib_lab[:, 1], lib_lab[:, 2]) < 2 * NEUTRAL_CHROMA
+    lib_neutral = np.hypot(lib_lab[:, 1], lib_lab[:, 2]) < LIB_NEUTRAL_CHROMA
     labelled = np.where(neutral, (dbest <= NEUTRAL_MATCH_MAX) & lib_neutral[best], True)
     for i in np.flatnonzero(labelled & ~neutral & (dbest > COLOUR_MATCH_MAX)):
         near = library.names[best[i]]
@@ -251,14 +266,15 @@ def assign_types(
     if labelled.all() and n >= 2 and len(set(known)) == 1:
         # One colour for everything: a coloured pen, unless the boxes really all look like that type.
         free = fit_types(sizes, library)
-        if fit.cost - free.cost > max(2.0, 0.5 * n):
+        if fit.cost - free.cost > max(PEN_COST_MARGIN, PEN_COST_PER_BOX * n):
             return free
     # Colour confidence: the margin to the second-nearest library colour, discounted for a distant match.
     if len(library) > 1:
         d2 = d[np.arange(n), order[:, 1]]
-        cc = (1.0 - np.exp(-(d2 - dbest) / 8.0)) * np.exp(-np.maximum(0.0, dbest - 10.0) / 20.0)
+        cc = ((1.0 - np.exp(-(d2 - dbest) / COLOUR_CONF_MARGIN))
+              * np.exp(-np.maximum(0.0, dbest - COLOUR_CONF_FREE) / COLOUR_CONF_DECAY))
     else:
-        cc = np.exp(-np.maximum(0.0, dbest - 10.0) / 20.0)
+        cc = np.exp(-np.maximum(0.0, dbest - COLOUR_CONF_FREE) / COLOUR_CONF_DECAY)
     conf = np.where(labelled, np.clip(cc, 0.0, 1.0), fit.confidence)
     mode = "colour" if labelled.all() else "mixed"
     return TypeFit(fit.types, conf, fit.scale, mode, fit.cost, labelled)

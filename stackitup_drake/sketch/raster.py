@@ -40,29 +40,110 @@ import numpy as np
 
 from stackitup_drake.errors import SketchError
 
+# Every threshold of the reader is one of the constants below; lengths in stroke widths ("_STROKES") are
+# multiples of the measured stroke width, "_REL" fractions of the reference named in the comment.
+
+# ---- decoding
 MAX_SIDE = 8000  # larger images are refused before decoding
+MIN_SIDE = 16  # smaller images are refused: too few pixels for a closed outline around an interior
 WORK_SIDE = 1000  # long side of the working resolution
 MAX_WORK_STROKE, WORK_STROKE, MIN_WORK_SIDE = 5.5, 4.0, 400  # thicker strokes: work at a coarser scale
+
+# ---- light normalisation
+LIGHT_SIDE = 96.0  # the paper's light is estimated at this long side: it varies slowly, so this is plenty
+LIGHT_WINDOWS_PER_SIDE = 6  # dilation window = 1/6 of the page: wider than any block, so no fill is paper
+MIN_PAPER_LEVEL = 8.0  # 8-bit floor of the paper estimate: no division by ~0 on a black region
+
+# ---- ink
+INK_BLUR_SIGMA = 0.8  # px: smooths paper grain and sensor noise, not the strokes (a few px wide)
+MIN_INK_SCORE = 0.08  # pixels scoring above this (paper noise stays below) feed the rough Otsu threshold
+MIN_INK_PIXELS = 20  # fewer candidate ink pixels than this: an empty page
+OTSU_RANGE = (0.15, 0.6)  # the rough threshold is clipped to this: never paper noise, never only the darkest ink
+ROUGH_SPECK_STROKES = 2.0  # stroke width assumed when dropping specks from the rough mask (not yet measured)
+INK_LEVEL_PERCENTILE = 75  # the strokes' typical ink score: their strong core, not the anti-aliased rim
+TOPHAT_STROKES = 3  # white top-hat (and local background) width: wider than a stroke, narrower than a fill
 # Ink threshold relative to the strongest stroke nearby: low enough for a faint pencil line next to a dark
 # one, high enough that a light fill next to its own dark outline stays paper.
 LOCAL_REL = 0.35
-MAX_DESKEW_DEG = 12.0
-MIN_DESKEW_DEG = 0.25
+LOCAL_STROKES = 4  # "nearby" for LOCAL_REL: a couple of stroke widths either side of a stroke
+MIN_INK_FLOOR = 0.06  # the ink floor is at least this top-hat value, however clean the paper
+NOISE_SIGMAS = 12  # ... and this many robust standard deviations of the top-hat above its median (paper)
+MAD_TO_SIGMA = 1.4826  # median absolute deviation -> standard deviation of a normal distribution
+MIN_SPECK_PX = 4.0  # ink components smaller than this many pixels are noise (JPEG speckle) ...
+SPECK_STROKE_SQUARES = 3.0  # ... or than this many stroke-width squares (a stroke is far longer than wide)
 
+# ---- deskew
+MAX_DESKEW_DEG = 12.0  # a larger turn is taken as drawn (a tilted block), not as a turned page
+MIN_DESKEW_DEG = 0.25  # a smaller turn is left alone: resampling would blur more than it straightens
+ROTATION_SIDE = 600.0  # the page angle is measured at this long side at most: enough for an angle, fast
+MIN_DESKEW_STRENGTH = 0.1  # the strokes' 4-fold orientation coherence (0..1) below which no angle is trusted
+
+# ---- ruled lines
+RULE_BAND_STROKES, RULE_BAND_MIN = 1.5, 5  # rows joined across a rule: tolerates a residual slope of ~0.5 deg
+RULE_MARGIN_REL = 0.12  # a rule reaches into both margins: the outer 12 % of the page width on each side
+RULE_FLOOR_REL = 0.4  # fraction of the ink floor: a faint rule dips under the floor in places, paper stays far below
+MIN_RULE_FAMILY = 3  # at least this many evenly spaced lines make lined paper
+RULE_SPACING_REL = 0.2  # "evenly": each spacing within 20 % (+1 px) of the median spacing ...
+RULE_EVEN_SHARE = 0.6  # ... for at least this share of the spacings (a block edge may fall between rules)
+MIN_RULE_PIXELS = 10  # ink pixels a rule needs for its level and colour to be measured
+RULE_FAINT_PERCENTILE = 25  # a rule's own level and colour: its faintest quarter (block ink on it is stronger)
+LONE_RULE_MAX_REL = 0.6  # a lone vertical line fainter than this fraction of the drawing's ink is a margin rule
+RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL = 0.05, 0.5  # ink above the rule's level by more is drawn on it
+RULE_COLOUR_TOL = 0.12  # ink whose colour differs from the rule's by more (per channel, 0..1) is drawn on it
+
+# ---- holes (block interiors)
 # Rectangularity: a hole must overlap its robust box at IoU >= this; a disc (a letter o) gets ~0.8 against
 # its robust box, hand-drawn boxes >= 0.9 (thin ones, which wobble more, are judged by edge deviation).
 MIN_RECT_IOU = 0.86
+THIN_ASPECT = 3  # a hole this many times longer than wide is thin: judged by its edges' deviation instead
+MIN_THIN_RECT_IOU = 0.5  # ... but a thin hole under this IoU is no box at all (a curve, a letter)
+THIN_MAX_DEV_PX, THIN_MAX_DEV_STROKES = 1.0, 0.5  # ... its mean edge deviation: at most half a stroke (>= 1 px)
+MAIN_RUN_REL, MAIN_RUN_PERCENTILE = 0.5, 90  # a robust box's rows/columns: over half the typical (90th pct) count
 # When a gap had to be closed, each side of the hole must still be drawn along at least this fraction.
 MIN_SIDE_DRAWN = 0.6
 # A hole that was one block at a finer level splits only along a mostly drawn wall (not an overshoot).
 MIN_SPLIT_DRAWN = 0.75
+MIN_SPLIT_AREA_REL = 0.6  # ... and only into parts covering this fraction of it (not into corner slivers)
+# Inside a region closed at a finer level, a hole keeping more than this fraction of its area is that region
+# squared off by the closing (a circle turned into a box), not a block cut out of it.
+SQUARED_OFF_REL = 0.7
 # A block interior is at least this many stroke widths on its longer side (letter holes are 1-3 across).
 MIN_LONG_STROKES = 3.0
+MIN_LONG_PX = 6.0  # ... and at least this many pixels, however thin the strokes
 # ... and at least this fraction of the largest block's area.
 MIN_AREA_REL = 0.004
 # Gap-closing sizes as fractions of the image size (sqrt of its area); 0 = no closing. 2.4 % closes gaps of
 # about 10 px in a 400 x 360 px scan; the coarser levels only matter for very sloppy corners.
 CLOSE_LEVELS = (0.0, 0.006, 0.012, 0.018, 0.024, 0.03, 0.04, 0.05)
+
+# ---- per box
+LOCAL_STROKE_PERCENTILE = 90  # an outline's width: its ridge's 90th percentile (the core, not thin ends)
+MIN_OUTLINE_PIXELS = 10  # fewer outline pixels than this: the global stroke width instead
+MIN_COLOUR_PIXELS = 6  # a side with fewer outline pixels gives no colour
+COLOUR_CORE_PERCENTILE = 50  # a side's colour: its stronger half (the pigment, not the anti-aliased rim)
+SHARED_OVERLAP_REL = 0.3  # two sides lie on one line only where the boxes overlap by 30 % of the smaller one
+COLOURED_MIN_CHROMA = 15.0  # median outline chroma (Lab) from which a sketch reads as colour-labelled
+# Two edges this close are one line: a stroke width and a half (both strokes' halves), plus rounding.
+EDGE_TOL_STROKES, EDGE_TOL_PX = 1.5, 2.0
+
+# ---- filled sketches, strips, ground line
+FILLED_MIN_FILL = 0.06  # median interior ink score from which a sketch can be a filled one (paper: ~0)
+FILLED_REL, FILLED_SHARE = 0.5, 0.6  # filled: 60 % of the interiors at least half the median fill
+UNFILLED_REL = 0.4  # in a filled sketch, an interior under 40 % of the median fill is a gap between blocks
+STRIP_MAX_STROKES = 1.5  # a strip's interior is under this many of its stroke widths (an edge drawn twice) ...
+STRIP_MAX_REL = 0.6  # ... and thinner than this fraction of the block beside it
+STRIP_COVER_REL = 0.8  # the blocks beside a strip cover at least 80 % of its length
+OVERLAP_MIN_FILL_REL = 0.7  # a filled strip (this fraction of the median fill) between two blocks: their overlap
+GROUND_RUN_REL = 0.06  # ground line: horizontal runs of at least 6 % of the structure's width ...
+GROUND_JOIN_REL = 0.05  # ... joined across gaps of 5 % of it (a wobbly or dashed line) ...
+GROUND_BAND_STROKES = 2  # ... in a band about two stroke widths tall (a slightly sloping line)
+GROUND_MIN_SPAN_REL = 0.6  # the joined line spans at least 60 % of the structure's width ...
+GROUND_MAX_BANDS, GROUND_SLOPE_REL = 3, 0.03  # ... is at most 3 bands (+3 % of the width for a slope) tall ...
+GROUND_REACH_STROKES, GROUND_REACH_REL = 3, 0.05  # ... lies within 3 strokes (+5 % of the tallest box) of the bottom
+GROUND_OVERHANG_STROKES = 2  # ... and reaches at least 2 stroke widths past one side of the structure
+# A gap between pillars on the ground line: its neighbours reach 80 % of its height, and a block above covers
+# half its width.
+GAP_NEIGHBOUR_REL, GAP_COVER_REL = 0.8, 0.5
 
 
 @dataclass
@@ -126,7 +207,7 @@ def load_image(path: str | Path, work_side: int = WORK_SIDE) -> tuple[np.ndarray
     w, h, alpha = _image_size(path)
     if max(w, h) > MAX_SIDE:
         raise SketchError(f"{path}: image is {w}x{h} px; the largest side allowed is {MAX_SIDE} px")
-    if min(w, h) < 16:
+    if min(w, h) < MIN_SIDE:
         raise SketchError(f"{path}: image is only {w}x{h} px")
     reduce = 1
     while reduce < 8 and max(w, h) / (reduce * 2) >= work_side:
@@ -181,13 +262,13 @@ def normalise_light(bgr: np.ndarray) -> np.ndarray:
     for paper; the result is float32 with paper ~ 1 and the paper's tint removed (a white balance).
     """
     h, w = bgr.shape[:2]
-    f = 96.0 / max(h, w)
+    f = LIGHT_SIDE / max(h, w)
     small = cv2.resize(bgr, (max(8, round(w * f)), max(8, round(h * f))), interpolation=cv2.INTER_AREA)
-    k = max(3, int(round(max(small.shape[:2]) / 6)) | 1)
+    k = max(3, int(round(max(small.shape[:2]) / LIGHT_WINDOWS_PER_SIDE)) | 1)
     bg = cv2.dilate(small, _square(k))
     bg = cv2.GaussianBlur(bg.astype(np.float32), (0, 0), k / 2)
     bg = cv2.resize(bg, (w, h), interpolation=cv2.INTER_LINEAR)
-    return np.clip(bgr.astype(np.float32) / np.maximum(bg, 8.0), 0.0, 1.0)
+    return np.clip(bgr.astype(np.float32) / np.maximum(bg, MIN_PAPER_LEVEL), 0.0, 1.0)
 
 
 def ink_score(norm: np.ndarray) -> np.ndarray:
@@ -235,23 +316,24 @@ def ink_mask(score: np.ndarray) -> Ink:
     stroke counts as fully as a black one, while a light fill next to its own dark outline does not; a floor
     above the paper's top-hat noise keeps bare paper out.
     """
-    score = cv2.GaussianBlur(score, (0, 0), 0.8)  # paper grain and sensor noise
-    strong = score[score > 0.08]
-    if strong.size < 20:
+    score = cv2.GaussianBlur(score, (0, 0), INK_BLUR_SIGMA)  # paper grain and sensor noise
+    strong = score[score > MIN_INK_SCORE]
+    if strong.size < MIN_INK_PIXELS:
         raise SketchError("empty page: no drawing found")
-    rough = _drop_specks((score >= float(np.clip(_otsu(strong), 0.15, 0.6))).astype(np.uint8), 2.0) > 0
-    if rough.sum() < 20:
+    rough_thr = float(np.clip(_otsu(strong), *OTSU_RANGE))
+    rough = _drop_specks((score >= rough_thr).astype(np.uint8), ROUGH_SPECK_STROKES) > 0
+    if rough.sum() < MIN_INK_PIXELS:
         raise SketchError("empty page: no drawing found")
     sw = stroke_width(rough)
-    level = float(np.percentile(score[rough], 75))
-    k = int(round(3 * sw + 3)) | 1
+    level = float(np.percentile(score[rough], INK_LEVEL_PERCENTILE))
+    k = int(round(TOPHAT_STROKES * sw + 3)) | 1
     top = cv2.morphologyEx(score, cv2.MORPH_TOPHAT, _square(k))
-    kl = int(round(4 * sw + 3)) | 1
+    kl = int(round(LOCAL_STROKES * sw + 3)) | 1
     local = cv2.dilate(top, _square(kl))
     # Noise floor from the top-hat itself (it is ~0 on paper, whatever the light did to the page).
     sub = top[::3, ::3]  # robust statistics need no more
     med = float(np.median(sub))
-    floor = max(0.06, med + 12 * 1.4826 * float(np.median(np.abs(sub - med))))
+    floor = max(MIN_INK_FLOOR, med + NOISE_SIGMAS * MAD_TO_SIGMA * float(np.median(np.abs(sub - med))))
     mask = ((top >= floor) & (top >= LOCAL_REL * local)).astype(np.uint8)
     return Ink(_drop_specks(mask, sw), top, floor, sw, level)
 
@@ -259,7 +341,7 @@ def ink_mask(score: np.ndarray) -> Ink:
 def _drop_specks(mask: np.ndarray, sw: float) -> np.ndarray:
     """Remove ink components smaller than a few stroke-width squares (paper noise, JPEG speckle)."""
     _, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    keep = stats[:, cv2.CC_STAT_AREA] >= max(4.0, 3.0 * sw * sw)
+    keep = stats[:, cv2.CC_STAT_AREA] >= max(MIN_SPECK_PX, SPECK_STROKE_SQUARES * sw * sw)
     keep[0] = False
     return keep[lab].astype(np.uint8)
 
@@ -296,7 +378,7 @@ def estimate_rotation(norm: np.ndarray) -> tuple[float, float]:
     towards the axes, so the first estimate falls a few per cent short; the residual measured on the turned
     image is added.
     """
-    f = min(1.0, 600.0 / max(norm.shape[:2]))
+    f = min(1.0, ROTATION_SIDE / max(norm.shape[:2]))
     small = norm if f == 1.0 else cv2.resize(norm, None, fx=f, fy=f, interpolation=cv2.INTER_AREA)
     try:
         score = ink_score(small)
@@ -305,7 +387,7 @@ def estimate_rotation(norm: np.ndarray) -> tuple[float, float]:
         return 0.0, 1.0
     sw = ink.sw / f
     angle, strength = dominant_angle(score, ink.mask)
-    if not (MIN_DESKEW_DEG <= abs(angle) <= MAX_DESKEW_DEG and strength >= 0.1):
+    if not (MIN_DESKEW_DEG <= abs(angle) <= MAX_DESKEW_DEG and strength >= MIN_DESKEW_STRENGTH):
         return 0.0, sw
     centre = ((small.shape[1] - 1) / 2, (small.shape[0] - 1) / 2)
     turned = cv2.warpAffine(small, _rotation(angle, centre), (small.shape[1], small.shape[0]),
@@ -337,14 +419,14 @@ def remove_ruled_lines(ink: Ink, norm: np.ndarray) -> tuple[np.ndarray, int]:
     removed = 0
     out = ink.mask.copy()
     ink_rgb = None
-    band = int(max(5, round(1.5 * ink.sw))) | 1  # tolerates a residual slope of ~0.5 degrees
+    band = int(max(RULE_BAND_MIN, round(RULE_BAND_STROKES * ink.sw))) | 1  # tolerates a residual slope of ~0.5 degrees
     for axis in (0, 1):  # 0: horizontal rules, 1: vertical rules
         m = np.ascontiguousarray(out if axis == 0 else out.T)
         t = ink.top if axis == 0 else ink.top.T
         h, w = m.shape
         tb = cv2.dilate(t, np.ones((band, 1), np.uint8))  # tolerate a little residual slope
-        edge = max(3, int(0.12 * w))
-        lo = 0.4 * ink.floor  # a faint rule may dip under the ink floor in places; paper stays far below
+        edge = max(3, int(RULE_MARGIN_REL * w))
+        lo = RULE_FLOOR_REL * ink.floor  # a faint rule may dip under the ink floor in places; paper stays far below
         on_row = ((np.median(tb, axis=1) >= lo) & (np.median(tb[:, :edge], axis=1) >= lo)
                   & (np.median(tb[:, -edge:], axis=1) >= lo))
         if not on_row.any():
@@ -355,36 +437,38 @@ def remove_ruled_lines(ink: Ink, norm: np.ndarray) -> tuple[np.ndarray, int]:
         if not groups:
             continue
         family = False
-        if len(groups) >= 3:
+        if len(groups) >= MIN_RULE_FAMILY:
             gaps = np.diff([g.mean() for g in groups])
-            family = (np.abs(gaps - np.median(gaps)) <= 0.2 * np.median(gaps) + 1).mean() >= 0.6
+            even = np.abs(gaps - np.median(gaps)) <= RULE_SPACING_REL * np.median(gaps) + 1
+            family = even.mean() >= RULE_EVEN_SHARE
         spans = [slice(max(0, g[0] - band // 2), min(h, g[-1] + band // 2 + 1)) for g in groups]
         # The rules are one pen: their level and colour come from the faintest part of every rule (block
         # ink along a rule is stronger, and may cover most of one rule but not all of them). Both are taken
         # relative to the local background (top-hat; colour divided by the local paper or fill colour), so a
         # rule seen through a block's translucent fill still reads as the rule.
         if ink_rgb is None:
-            k = int(round(3 * ink.sw + 3)) | 1
+            k = int(round(TOPHAT_STROKES * ink.sw + 3)) | 1
             local_bg = cv2.morphologyEx(norm, cv2.MORPH_CLOSE, _square(k))
             ink_rgb = np.clip(norm / np.maximum(local_bg, 1e-3), 0.0, 1.0)
         col = ink_rgb if axis == 0 else ink_rgb.transpose(1, 0, 2)
         levels, colours = [], []
         for rows in spans:
             on = m[rows] > 0
-            if on.sum() >= 10:
+            if on.sum() >= MIN_RULE_PIXELS:
                 tv = t[rows][on]
-                faint = tv <= np.percentile(tv, 25)
+                faint = tv <= np.percentile(tv, RULE_FAINT_PERCENTILE)
                 levels.append(float(np.median(tv[faint])))
                 colours.append(np.median(col[rows][on][faint], axis=0))
         if not levels:
             continue
         rule_level = float(np.median(levels))
-        if not family and (axis == 0 or rule_level > 0.6 * ink.level):
+        if not family and (axis == 0 or rule_level > LONE_RULE_MAX_REL * ink.level):
             continue  # a lone horizontal line (a ground line) or one as strong as the drawing: no rule
         rule_col = np.median(np.array(colours), axis=0)
         for rows in spans:
             d = np.abs(col[rows] - rule_col).max(axis=2)
-            same = (t[rows] <= rule_level + max(0.05, 0.5 * rule_level)) & (d <= 0.12)
+            same = ((t[rows] <= rule_level + max(RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL * rule_level))
+                    & (d <= RULE_COLOUR_TOL))
             m[rows][same & (m[rows] > 0)] = 0
             removed += 1
         out = m if axis == 0 else np.ascontiguousarray(m.T)
@@ -439,7 +523,7 @@ def _measure(lab: np.ndarray, stats: np.ndarray, label: int, level: int) -> _Hol
 
 def _main_run(counts: np.ndarray) -> tuple[int, int]:
     """The contiguous run of indices with counts >= half the typical count, around the peak."""
-    thr = 0.5 * np.percentile(counts[counts > 0], 90)
+    thr = MAIN_RUN_REL * np.percentile(counts[counts > 0], MAIN_RUN_PERCENTILE)
     on = counts >= thr
     peak = int(np.argmax(counts))
     lo = peak
@@ -482,12 +566,12 @@ def _rectangular(hole: _Hole, iw: float, ih: float, sw: float) -> bool:
     few stroke widths tall) a mean edge deviation of at most half a stroke width."""
     if hole.rect_iou >= MIN_RECT_IOU:
         return True
-    if max(iw, ih) < 3 * min(iw, ih) or hole.rect_iou < 0.5:
+    if max(iw, ih) < THIN_ASPECT * min(iw, ih) or hole.rect_iou < MIN_THIN_RECT_IOU:
         return False
     box_area = iw * ih
     inter = hole.rect_iou * (hole.area + box_area) / (1 + hole.rect_iou)
     dev = (hole.area + box_area - 2 * inter) / (2 * (iw + ih))
-    return dev <= max(1.0, 0.5 * sw)
+    return dev <= max(THIN_MAX_DEV_PX, THIN_MAX_DEV_STROKES * sw)
 
 
 def side_coverage(mask: np.ndarray, interior: np.ndarray, k: int, sw: float) -> np.ndarray:
@@ -519,7 +603,7 @@ def find_block_holes(mask: np.ndarray, sw: float, image_size: float) -> list[_Ho
     (outlines that only close once a gap is bridged, or blocks cut out of a region that was closed but not
     box-shaped).
     """
-    min_long = max(6.0, MIN_LONG_STROKES * sw)
+    min_long = max(MIN_LONG_PX, MIN_LONG_STROKES * sw)
     ks = sorted({max(0, int(round(f * image_size))) | (1 if f > 0 else 0) for f in CLOSE_LEVELS})
     chosen: list[tuple[_Hole, int | None]] = []  # (representative hole, its component at the current level)
     owned: set[int] = set()  # components at the current level that descend from a chosen hole
@@ -545,7 +629,7 @@ def find_block_holes(mask: np.ndarray, sw: float, image_size: float) -> list[_Ho
         for rep, cur in chosen:
             kids = kids_of.get(cur, []) if cur is not None else []
             valid = [holes[l] for l in kids if l in holes]
-            if (len(valid) >= 2 and sum(h.area for h in valid) >= 0.6 * rep.area
+            if (len(valid) >= 2 and sum(h.area for h in valid) >= MIN_SPLIT_AREA_REL * rep.area
                     and min(h.drawn for h in valid) >= MIN_SPLIT_DRAWN):
                 nxt.extend((h, h.label) for h in valid)  # several blocks joined through a gap
             else:
@@ -557,7 +641,8 @@ def find_block_holes(mask: np.ndarray, sw: float, image_size: float) -> list[_Ho
                 continue
             # Inside a region that was already closed (but no block) only a real split counts: closing
             # squares off any hole, and must not turn a circle or a letter into a box.
-            if prev_areas[p] > 0 and areas[l] > 0.7 * prev_areas[p] and sum(c in holes for c in kids_of[p]) < 2:
+            if (prev_areas[p] > 0 and areas[l] > SQUARED_OFF_REL * prev_areas[p]
+                    and sum(c in holes for c in kids_of[p]) < 2):
                 continue
             nxt.append((h, l))  # an outline that closed only at this gap size
             new_owned.add(l)
@@ -595,7 +680,7 @@ def _box_strokes(mask: np.ndarray, dist: np.ndarray, interior: np.ndarray, sw: f
     inside[y0 - Y0 : y1 - Y0 + 1, x0 - X0 : x1 - X0 + 1] = True
     ring = ~inside & (mask[Y0:Y1, X0:X1] > 0)
     d = dist[Y0:Y1, X0:X1][ring]
-    local_sw = 2.0 * float(np.percentile(d, 90)) - 1.0 if d.size >= 10 else sw
+    local_sw = 2.0 * float(np.percentile(d, LOCAL_STROKE_PERCENTILE)) - 1.0 if d.size >= MIN_OUTLINE_PIXELS else sw
     return ring, (X0, Y0), max(1.0, local_sw)
 
 
@@ -614,10 +699,10 @@ def _outline_colour(norm: np.ndarray, score: np.ndarray, ring: np.ndarray, off: 
     colours, own = [], []
     for k in range(4):
         sel = ring & (side == k)
-        if sel.sum() < 6:
+        if sel.sum() < MIN_COLOUR_PIXELS:
             continue
         sc = sc_roi[sel]
-        core = px_roi[sel][sc >= np.percentile(sc, 50)]
+        core = px_roi[sel][sc >= np.percentile(sc, COLOUR_CORE_PERCENTILE)]
         lab = cv2.cvtColor(core.reshape(-1, 1, 3).astype(np.float32), cv2.COLOR_BGR2Lab).reshape(-1, 3)
         colours.append(np.median(lab, axis=0))
         own.append(not sides_shared[k])
@@ -638,8 +723,8 @@ def _shared_sides(boxes: np.ndarray, tol: np.ndarray) -> list[list[bool]]:
             if i == j:
                 continue
             t = max(tol[i], tol[j])
-            yov = min(b[3], c[3]) - max(b[1], c[1]) > 0.3 * min(b[3] - b[1], c[3] - c[1])
-            xov = min(b[2], c[2]) - max(b[0], c[0]) > 0.3 * min(b[2] - b[0], c[2] - c[0])
+            yov = min(b[3], c[3]) - max(b[1], c[1]) > SHARED_OVERLAP_REL * min(b[3] - b[1], c[3] - c[1])
+            xov = min(b[2], c[2]) - max(b[0], c[0]) > SHARED_OVERLAP_REL * min(b[2] - b[0], c[2] - c[0])
             flags[0] |= yov and abs(b[0] - c[2]) <= t
             flags[1] |= yov and abs(b[2] - c[0]) <= t
             flags[2] |= xov and abs(b[1] - c[3]) <= t
@@ -665,22 +750,22 @@ def find_ground_line(mask: np.ndarray, boxes: np.ndarray, sw: float) -> float | 
         return None
     x_lo, x_hi = boxes[:, 0].min(), boxes[:, 2].max()
     width = x_hi - x_lo
-    seg = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((1, max(5, int(0.06 * width))), np.uint8))
-    band = int(2 * sw + 3) | 1
-    joined = cv2.morphologyEx(seg, cv2.MORPH_CLOSE, np.ones((band, max(5, int(0.05 * width))), np.uint8))
+    seg = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((1, max(5, int(GROUND_RUN_REL * width))), np.uint8))
+    band = int(GROUND_BAND_STROKES * sw + 3) | 1
+    joined = cv2.morphologyEx(seg, cv2.MORPH_CLOSE, np.ones((band, max(5, int(GROUND_JOIN_REL * width))), np.uint8))
     n, _, stats, _ = cv2.connectedComponentsWithStats(joined, connectivity=8)
     bottom = boxes[:, 3].max()
-    reach = 3 * sw + 0.05 * (boxes[:, 3] - boxes[:, 1]).max()
+    reach = GROUND_REACH_STROKES * sw + GROUND_REACH_REL * (boxes[:, 3] - boxes[:, 1]).max()
     best = None
     for i in range(1, n):
         x, y, w, h, _ = stats[i]
-        if w < 0.6 * width or h > 3 * band + 0.03 * width:
+        if w < GROUND_MIN_SPAN_REL * width or h > GROUND_MAX_BANDS * band + GROUND_SLOPE_REL * width:
             continue
         rows = np.flatnonzero(seg[y : y + h, x : x + w].any(axis=1))
         yc = y + float(np.median(np.nonzero(seg[y : y + h, x : x + w])[0])) if rows.size else y + h / 2
         if abs(yc - bottom) > reach:
             continue
-        if max(x_lo - x, x + w - 1 - x_hi) >= 2 * sw:
+        if max(x_lo - x, x + w - 1 - x_hi) >= GROUND_OVERHANG_STROKES * sw:
             best = yc if best is None else max(best, yc)
     return best
 
@@ -715,23 +800,24 @@ def _resolve_strips(
         for s in range(len(boxes)):
             S = boxes[s]
             t, plen = S[hi] - S[lo], S[phi] - S[plo]
-            if not keep[s] or strip[s] or t - strokes[s] >= 1.5 * strokes[s]:
+            if not keep[s] or strip[s] or t - strokes[s] >= STRIP_MAX_STROKES * strokes[s]:
                 continue
             before, after = [], []
             for j in np.flatnonzero(keep & ~strip):
                 C = boxes[j]
-                if j == s or t >= 0.6 * (C[hi] - C[lo]) or min(S[phi], C[phi]) - max(S[plo], C[plo]) <= 0:
+                if j == s or t >= STRIP_MAX_REL * (C[hi] - C[lo]) or min(S[phi], C[phi]) - max(S[plo], C[plo]) <= 0:
                     continue
                 if abs(C[hi] - S[lo]) <= tol:
                     before.append(j)
                 elif abs(C[lo] - S[hi]) <= tol:
                     after.append(j)
-            cover_b = _covered(S[plo], S[phi], boxes[before][:, [plo, phi]]) >= 0.8 * plen
-            cover_a = _covered(S[plo], S[phi], boxes[after][:, [plo, phi]]) >= 0.8 * plen
+            cover_b = _covered(S[plo], S[phi], boxes[before][:, [plo, phi]]) >= STRIP_COVER_REL * plen
+            cover_a = _covered(S[plo], S[phi], boxes[after][:, [plo, phi]]) >= STRIP_COVER_REL * plen
             if not (cover_b or cover_a):
                 continue
             strip[s] = True
-            if cover_a and cover_b and len(before) == 1 and len(after) == 1 and filled and fills[s] >= 0.7 * ref_fill:
+            if (cover_a and cover_b and len(before) == 1 and len(after) == 1 and filled
+                    and fills[s] >= OVERLAP_MIN_FILL_REL * ref_fill):
                 A, B = boxes[before[0]], boxes[after[0]]
                 if all(min(abs(S[e] - A[e]), abs(S[e] - B[e])) <= tol for e in (plo, phi)):
                     A[hi], B[lo] = S[hi], S[lo]
@@ -781,8 +867,9 @@ def _ground_gaps(boxes: np.ndarray, ground_y: float, tol: float) -> np.ndarray:
     def bounded_spanned(chain: list[int], pos: int) -> tuple[bool, bool]:
         prev, cur, nxt = (boxes[chain[pos + d]] for d in (-1, 0, 1))
         h, w = cur[3] - cur[1], cur[2] - cur[0]
-        tall = prev[3] - max(prev[1], cur[1]) >= 0.8 * h and nxt[3] - max(nxt[1], cur[1]) >= 0.8 * h
-        above = [b for b in boxes if abs(b[3] - cur[1]) <= tol and overlap_x(b, cur) >= 0.5 * w]
+        tall = (prev[3] - max(prev[1], cur[1]) >= GAP_NEIGHBOUR_REL * h
+                and nxt[3] - max(nxt[1], cur[1]) >= GAP_NEIGHBOUR_REL * h)
+        above = [b for b in boxes if abs(b[3] - cur[1]) <= tol and overlap_x(b, cur) >= GAP_COVER_REL * w]
         spanned = any(overlap_x(b, prev) > tol and overlap_x(b, nxt) > tol for b in above)
         return tall and bool(above), tall and spanned
 
@@ -870,9 +957,9 @@ def _select(page: _Page, c: _Candidates) -> tuple[np.ndarray, np.ndarray, np.nda
     filled = False
     if keep.sum() >= 2:  # a filled sketch: most interiors tinted; an untinted hole is a gap between blocks
         ref = np.median(c.fills[keep])
-        filled = bool(ref >= 0.06 and (c.fills[keep] >= 0.5 * ref).mean() >= 0.6)
+        filled = bool(ref >= FILLED_MIN_FILL and (c.fills[keep] >= FILLED_REL * ref).mean() >= FILLED_SHARE)
         if filled:
-            keep &= c.fills >= 0.4 * ref
+            keep &= c.fills >= UNFILLED_REL * ref
     tol = _tolerance(c.strokes)
     ground = find_ground_line(page.mask, c.boxes[keep], page.ink.sw)
     idx = np.flatnonzero(keep)
@@ -896,7 +983,7 @@ def _select(page: _Page, c: _Candidates) -> tuple[np.ndarray, np.ndarray, np.nda
 
 def _tolerance(strokes: np.ndarray) -> float:
     """How far apart two edges may be and still be one line: a stroke width and a half, plus a little."""
-    return 1.5 * float(np.median(strokes)) + 2.0
+    return EDGE_TOL_STROKES * float(np.median(strokes)) + EDGE_TOL_PX
 
 
 def _colours(page: _Page, boxes: np.ndarray, interiors: np.ndarray, ground: float | None, tol: float) -> np.ndarray:
@@ -925,7 +1012,7 @@ def detect_boxes(path: str | Path) -> RasterResult:
     if len(idx) == 0:
         raise SketchError(f"{path}: no closed block outline found (draw each block as a closed rectangle)")
     colours = _colours(page, boxes[idx], cand.interiors[idx], ground, _tolerance(cand.strokes))
-    coloured = bool(np.median(np.hypot(colours[:, 1], colours[:, 2])) >= 15.0)
+    coloured = bool(np.median(np.hypot(colours[:, 1], colours[:, 2])) >= COLOURED_MIN_CHROMA)
 
     f = page.f  # working pixels (pixel centres at integers) -> original pixels
 

@@ -23,7 +23,7 @@ from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.errors import SketchError
 from stackitup_drake.sketch.block_types import TypeFit, assign_types, colour_distances, size_errors
 from stackitup_drake.sketch.model import Sketch, SketchBox
-from stackitup_drake.sketch.raster import RasterResult, detect_boxes
+from stackitup_drake.sketch.raster import EDGE_TOL_PX, EDGE_TOL_STROKES, RasterResult, detect_boxes
 from stackitup_drake.sketch.vector import VectorSketch, load_vector
 
 _IMAGE_MAGIC = (
@@ -34,6 +34,10 @@ _IMAGE_MAGIC = (
 _TOO_SMALL = 0.45
 # A strip between blocks is kept as a block when its size is within this log error (~30 %) of a type's.
 _STRIP_FITS = 0.26
+# Pieces of one block fit no type one by one: each is off every type by more than twice _STRIP_FITS.
+_PIECE_MISFIT = 2 * _STRIP_FITS
+# Boxes whose bottoms are within this fraction of the median box height are one row (hand-drawn bottoms wobble).
+_ROW_TOL = 0.25
 
 
 @dataclass
@@ -124,7 +128,7 @@ def _merge_pieces(boxes: np.ndarray, keep: np.ndarray, strokes: np.ndarray, fit:
     if len(idx) < 2:
         return None
     b = boxes[idx]
-    tol = 1.5 * float(np.median(strokes[idx])) + 2.0
+    tol = EDGE_TOL_STROKES * float(np.median(strokes[idx])) + EDGE_TOL_PX  # two edges this close are one line
     err = size_errors(_wh(b), library, fit.scale).min(axis=1)
     boxes, keep = boxes.copy(), keep.copy()
     changed = False
@@ -146,7 +150,7 @@ def _merge_pieces(boxes: np.ndarray, keep: np.ndarray, strokes: np.ndarray, fit:
                 continue
             union = np.array([b[run, 0].min(), b[run, 1].min(), b[run, 2].max(), b[run, 3].max()])
             e_union = size_errors(_wh(union[None]), library, fit.scale).min()
-            if e_union <= _STRIP_FITS and err[run].min() > 2 * _STRIP_FITS:
+            if e_union <= _STRIP_FITS and err[run].min() > _PIECE_MISFIT:
                 boxes[idx[run[0]]] = union
                 keep[idx[run[1:]]] = False
                 used.update(run)
@@ -191,7 +195,7 @@ def _order(boxes: np.ndarray) -> np.ndarray:
     """Bottom-to-top (y down: larger bottom first) in rows, then left-to-right."""
     if len(boxes) == 0:
         return np.zeros(0, int)
-    tol = 0.25 * float(np.median(boxes[:, 3] - boxes[:, 1]))
+    tol = _ROW_TOL * float(np.median(boxes[:, 3] - boxes[:, 1]))
     by_bottom = np.argsort(-boxes[:, 3], kind="stable")
     rows: list[list[int]] = []
     for i in by_bottom:
