@@ -11,9 +11,9 @@ arithmetic. :class:`CompositeEps` computes the same numbers with far fewer calls
   transformers, whose attention runs over each instance's own blocks.
 
 Where the CPU multiplies bfloat16 matrices natively (AMX or AVX512-BF16), the per-step layers run in
-bfloat16 with float32 accumulation: 4-6x faster products for the stacked MLPs, 1.4x for the small
-transformers, and estimates within about 1 % of float32, far below the models' own error. Elsewhere
-everything stays float32.
+bfloat16 with float32 accumulation: faster products for the stacked MLPs (and, less so, for the small
+transformers), and estimates close to float32's, far below the models' own error (figures:
+docs/benchmarks.md). Elsewhere everything stays float32.
 """
 
 from __future__ import annotations

@@ -23,9 +23,9 @@ from stackitup_drake.relations.margin import robust, satisfied
 from stackitup_drake.synth.datasets import RelationDataset
 
 # Temperatures tried, best first on ties. Lower ones draw samples nearer the modes: the n-base-m pyramid's
-# tops then stay over its bases' outline (83 % of its samples satisfy it at 1, 97 % at 0.4), but a
-# cantilever's two modes (overhanging left or right) blur towards the middle, inside its base (96 % at 1,
-# 89 % at 0.4). Each model gets the one its validation examples favour.
+# tops then stay over its bases' outline (more of its samples satisfy it at 0.4 than at 1), but a
+# cantilever's two modes (overhanging left or right) blur towards the middle, inside its base (fewer satisfy
+# it at 0.4; figures: docs/benchmarks.md). Each model gets the one its validation examples favour.
 TEMPERATURES = (1.0, 0.7, 0.4)
 
 

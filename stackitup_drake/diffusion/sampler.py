@@ -26,8 +26,8 @@ from stackitup_drake.diffusion.train import load_model
 
 LEVEL_SPACING_POWER = 2.0
 # 20 noise levels x 2 Langevin steps (40 composite evaluations, 60 with the ancestral steps) ground as well
-# as 30 x 3 (120): on 60 generator graphs 99.0 % of relations and 100 % stable after refinement against
-# 98.9 % / 100 %, and the same `stackitup evaluate` table on the development sketches, at 0.6x the time.
+# as 30 x 3 (120): as many relations kept and structures stable after refinement on generator graphs, and
+# the same `stackitup evaluate` table on the development sketches, in less time (figures: docs/benchmarks.md).
 DEFAULT_LEVELS = 20
 DEFAULT_LANGEVIN_STEPS = 2
 

@@ -44,10 +44,11 @@ ROBUST_MIN_SHARE = 0.5  # see robust_split
 
 # Optimiser steps per model by backbone (the shipped models' recipe): the MLPs need the extra steps for
 # their millimetre contacts (24000 gave cantilever nothing more); a transformer step costs several MLP
-# steps, and n-base-m-overhead-pyramid gained 5 points from 6000 to 12000.
+# steps, and n-base-m-overhead-pyramid still gained from 6000 to 12000 (docs/benchmarks.md).
 DEFAULT_STEPS = {"mlp": 12000, "transformer": 9000}
-# Models that need more: supported-by-partially's raw samples satisfied it 91.0 % of the time on the test
-# half after 12000 steps (its misses overhang the base by a few mm too little) and 96.8 % after 24000.
+# Models that need more: supported-by-partially's raw samples fall short of the target on the test half
+# after 12000 steps (its misses overhang the base by a few mm too little) and meet it after 24000
+# (docs/benchmarks.md).
 RELATION_STEPS = {"supported-by-partially": 24000}
 
 
@@ -112,11 +113,12 @@ def robust_split(relation: str, data: Split, margins: tuple[float, ...], seed: i
     """The examples of ``data`` that satisfy ``relation`` with a margin (:func:`margin.robust`), for the
     first of ``margins`` (largest first) that keeps at least ROBUST_MIN_SHARE of them; all of them (margin
     0) where none does. The larger margin matters where a relation's band is narrow: a cantilever's
-    overhang must lie between EPS_REL and about twice that, and its model, trained at margin 0.5, satisfies
-    it 95.7 % of the time, against 92.7 % at 0.25. Keeping at least half matters where a region is thin
-    everywhere (a compact grid's gaps must all be under EPS_REL and its fill above 0.95): cutting most of
-    its examples distorts the distribution more than the margin helps (random-split-grid-sparse, trained on
-    the robust 30 %, fell from 81 % to 58 % raw satisfaction). Returns the kept examples and the margin."""
+    overhang must lie between EPS_REL and about twice that, and its model satisfies it more often trained
+    at margin 0.5 than at 0.25. Keeping at least half matters where a region is thin everywhere (a compact
+    grid's gaps must all be under EPS_REL and its fill above 0.95): cutting most of its examples distorts
+    the distribution more than the margin helps (random-split-grid-sparse, trained on only its robust
+    examples, lost much of its raw satisfaction; figures: docs/benchmarks.md). Returns the kept examples
+    and the margin."""
     sizes = (data.sizes * SCALE).numpy().astype(float)
     positions = denormalise_poses(data.poses).numpy().astype(float)
     mask, tiers = data.mask.numpy(), data.tiers.numpy()
@@ -197,8 +199,8 @@ def train_relation(
 
     torch.manual_seed(cfg.seed)
     model = RelationDenoiser(spec).to(cfg.device)
-    # The fused update is one kernel for all parameters: an MLP step takes 28 % less time than with the
-    # default per-parameter loop.
+    # The fused update is one kernel for all parameters: an MLP step takes less time than with the default
+    # per-parameter loop (docs/benchmarks.md).
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=steps, pct_start=max(0.05, 2.0 / steps))
     gen = torch.Generator().manual_seed(cfg.seed)

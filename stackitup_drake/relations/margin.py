@@ -2,12 +2,12 @@
 
 A classifier's decision boundaries are sharp: a cantilever's top must overhang its base by more than
 EPS_REL of the smaller block (4.5 mm for 3 cm blocks) yet keep its centre of mass over it. The generator's
-positives crowd those boundaries (42 % of cantilevers overhang the minimum by less than half the tolerance,
-about 2 mm for 3 cm blocks), and a diffusion model, which learns a slightly smoothed density, then puts a
-large share of its samples just across them. The *robust* positives, the examples that still satisfy the
-relation when every block is nudged by a fraction of the tolerance, stay off the boundaries: the generator
-accepts a new tier only if it is robust (synth/generator.py), and training keeps the robust examples
-(diffusion/train.py).
+positives crowd those boundaries (a large share of cantilevers overhang the minimum by less than half the
+tolerance, about 2 mm for 3 cm blocks; docs/benchmarks.md), and a diffusion model, which learns a slightly
+smoothed density, then puts a large share of its samples just across them. The *robust* positives, the
+examples that still satisfy the relation when every block is nudged by a fraction of the tolerance, stay
+off the boundaries: the generator accepts a new tier only if it is robust (synth/generator.py), and
+training keeps the robust examples (diffusion/train.py).
 """
 
 from __future__ import annotations
