@@ -7,10 +7,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pytest
 
-_SHARED_DEV = Path(__file__).resolve().parents[2] / "shared" / "sketches" / "dev"
-DEV = _SHARED_DEV if _SHARED_DEV.is_dir() else Path(__file__).resolve().parent / "data" / "dev"
+DEV = Path(__file__).resolve().parent / "data" / "dev"  # the suite's own sketches, the same on every machine
 
 
 def run(*args, cwd=None):
@@ -35,7 +33,6 @@ def test_parse_with_no_arguments_reads_the_shipped_example(tmp_path):
     assert f"{len(example['boxes_m'])} blocks" in proc.stdout
 
 
-@pytest.mark.skipif(not DEV.exists(), reason="development sketches not available")
 def test_parse_a_dev_sketch(tmp_path):
     proc = run("parse", DEV / "temple--ink.jpg", "--library", DEV.parent / "library.json", "--out", tmp_path)
     assert proc.returncode == 0, proc.stderr

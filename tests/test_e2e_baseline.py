@@ -25,8 +25,7 @@ from stackitup_drake.stability.geometry import validate_structure
 from stackitup_drake.synth.generator import StructureGenerator
 
 DATA = Path(__file__).resolve().parent / "data"
-_SHARED = Path(__file__).resolve().parents[2] / "shared" / "sketches"
-SKETCHES = _SHARED if (_SHARED / "dev" / "manifest.json").is_file() else DATA
+SKETCHES = DATA  # the suite's own sketches (../shared/sketches is a benchmark, not a fixture)
 DEV = SKETCHES / "dev"
 
 

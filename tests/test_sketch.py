@@ -19,10 +19,8 @@ from stackitup_drake.sketch.reader import read_sketch, read_sketch_detailed
 from stackitup_drake.viz.detections import detections_image
 from stackitup_drake.viz.images import write_png
 
-_SHARED_DEV = Path(__file__).resolve().parents[2] / "shared" / "sketches" / "dev"
-DEV = _SHARED_DEV if _SHARED_DEV.is_dir() else Path(__file__).resolve().parent / "data" / "dev"
-MANIFEST = json.loads((DEV / "manifest.json").read_text()) if (DEV / "manifest.json").is_file() else []
-needs_dev = pytest.mark.skipif(not MANIFEST, reason="development sketches not found")
+DEV = Path(__file__).resolve().parent / "data" / "dev"  # the suite's own sketches (tests/data/README.md)
+MANIFEST = json.loads((DEV / "manifest.json").read_text())
 
 OTHER = {  # other names, colours (one of them near-black) and sizes than the default library
     "name": "workshop",
@@ -66,7 +64,6 @@ def _match(truth: list[list], sketch: Sketch, min_iou: float = 0.5) -> list[tupl
 # ----------------------------------------------------------------------------------------------- dev sketches
 
 
-@needs_dev
 @pytest.mark.parametrize("entry", MANIFEST, ids=[e["file"] for e in MANIFEST])
 def test_dev_sketch_detections_match_the_manifest(entry, library):
     sketch = read_sketch(DEV / entry["file"], library)
@@ -76,7 +73,6 @@ def test_dev_sketch_detections_match_the_manifest(entry, library):
         assert [sketch.boxes[c].type for _, c, _ in pairs] == [entry["boxes_px"][r][0] for r, _, _ in pairs]
 
 
-@needs_dev
 def test_dev_types_and_scale(library):
     right = {True: 0, False: 0}
     total = {True: 0, False: 0}
@@ -97,7 +93,6 @@ def test_dev_types_and_scale(library):
     assert right[False] / total[False] >= 0.90
 
 
-@needs_dev
 def test_output_frame_conventions(library):
     sketch = read_sketch(DEV / "temple--ink.jpg", library)
     bm = sketch.boxes_m()
@@ -116,7 +111,6 @@ def test_output_frame_conventions(library):
     assert again.types == sketch.types and again.scale_m_per_px == sketch.scale_m_per_px
 
 
-@needs_dev
 def test_uneven_light_noise_and_rotation(library, tmp_path):
     """A dev sketch photographed badly: a light gradient, a colour cast, sensor noise and a 7 degree turn."""
     entry = next(e for e in MANIFEST if e["file"] == "temple--marker.jpg")
@@ -137,7 +131,6 @@ def test_uneven_light_noise_and_rotation(library, tmp_path):
     assert all(reading.sketch.boxes[c].type == entry["boxes_px"][r][0] for r, c, _ in pairs)
 
 
-@needs_dev
 def test_large_photo_is_read_at_working_resolution_and_mapped_back(library, tmp_path):
     entry = next(e for e in MANIFEST if e["file"] == "bridge--marker-fill.jpg")
     img = cv2.imread(str(DEV / entry["file"]))
@@ -363,7 +356,6 @@ def test_huge_image_is_refused_before_decoding(library, tmp_path):
 # ----------------------------------------------------------------------------------------------- drawing
 
 
-@needs_dev
 def test_write_detections_png(library, tmp_path):
     path = DEV / "bridge--ink.jpg"
     sketch = read_sketch(path, library)

@@ -189,12 +189,8 @@ def test_save_sketch_png_is_lossless_and_jpeg_readable(library, tmp_path: Path):
 
 
 def test_manifest_entry_has_the_dev_manifest_keys(library):
-    dev = Path("/work/shared/sketches/dev/manifest.json")
-    keys = (
-        set(json.loads(dev.read_text())[0])
-        if dev.exists()
-        else {"file", "case", "style", "labelled", "boxes_px", "boxes_m", "note"}
-    )
+    dev = Path(__file__).resolve().parent / "data" / "dev" / "manifest.json"
+    keys = set(json.loads(dev.read_text())[0])
     entry = render_sketch(BRIDGE, library, seed=0).manifest_entry("x.png", case="bridge")
     assert keys <= set(entry)
     json.dumps(entry)
