@@ -2,7 +2,7 @@
 MultibodyPlant for ``duration`` seconds (or until every block has been at rest for 0.3 s), and a block
 stays in place if its centre moved less than 1 cm and it turned less than 0.1 rad (5.7 degrees).
 
-Contact, as measured (see /work/shared/reference/stability.md and benchmarks/judge_agreement.py):
+Contact, as measured (docs/stability_lp.md, docs/benchmarks.md, benchmarks/judge_agreement.py):
 box-box point contact collapses stacks, so blocks are compliant-hydroelastic boxes on a rigid-hydroelastic
 table, with the "lagged" (SAP-based) discrete contact solver. The faster alternative (small point-contact
 spheres on every block's 8 corners) was rejected: when neither block's corner lies in the contact rectangle
