@@ -1,12 +1,15 @@
 """The exact refinement after sampling: where the graph speaks, a wrong sample does not decide."""
 
 import numpy as np
+import pytest
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.grounding.refine import refine
 from stackitup_drake.grounding.ground import relation_satisfaction
-from stackitup_drake.relations import RelationInstance
+from stackitup_drake.relations import ALL_RELATIONS, GEOMETRIC_RELATIONS, RelationInstance, graph_from_structure
+from stackitup_drake.relations.geometric import Refinement
 from stackitup_drake.stability.lp import lp_stability
+from stackitup_drake.synth.generator import GeneratorConfig, StructureGenerator
 
 LIB = BlockLibrary.default()
 
@@ -50,3 +53,42 @@ def test_a_load_stands_over_its_support_as_a_whole():
     structure = _structure(types, positions)
     assert relation_satisfaction(structure, relations) == 1.0
     assert lp_stability(structure, LIB).stable
+
+
+def test_every_registered_relation_carries_its_refinement_and_keeps_it():
+    """Each geometric entry has its Refinement; one instance of every relation (24 geometric, 10 patterns),
+    refined alone from a generated structure that has it, still holds."""
+    for name, rel in GEOMETRIC_RELATIONS.items():
+        assert isinstance(rel.refine, Refinement) and callable(rel.refine.add), name
+    gen = StructureGenerator(LIB, GeneratorConfig(min_blocks=3, max_blocks=12))
+    found: dict[str, tuple[Structure, RelationInstance]] = {}
+    for seed in range(200):
+        structure = gen.generate(seed)
+        for r in graph_from_structure(structure).relations:
+            found.setdefault(r.type, (structure, r))
+        if len(found) == len(ALL_RELATIONS):
+            break
+    assert set(found) == set(ALL_RELATIONS)
+    for name, (structure, r) in found.items():
+        blocks = [b for b in structure.blocks if b.id in r.blocks]
+        sizes = np.array([b.size for b in blocks])
+        positions = refine(np.array([b.position for b in blocks]), sizes, [r], [b.id for b in blocks])
+        refined = Structure([Block(b.id, b.type, sizes[k], positions[k]) for k, b in enumerate(blocks)])
+        assert relation_satisfaction(refined, [r]) == 1.0, name
+
+
+def test_refine_names_a_relation_it_has_no_constraint_for():
+    with pytest.raises(ValueError, match="'leaning-on'"):
+        refine(np.array([[0.0, 0.0, 0.02], [0.1, 0.0, 0.02]]), _sizes(["cube_s", "cube_s"]),
+               [RelationInstance("leaning-on", (0, 1))])
+
+
+def test_the_registry_says_which_relations_stack_and_which_fix_a_side():
+    rests = {n for n, r in GEOMETRIC_RELATIONS.items() if r.refine.rests}
+    assert rests == {"supported-by-fully", "supported-by-partially", "vertical-aligned-centroid",
+                     "vertical-aligned-left", "vertical-aligned-right"}
+    sides = {n: r.refine.precedes for n, r in GEOMETRIC_RELATIONS.items() if r.refine.precedes is not None}
+    assert sides == {
+        "left-of": 0, "near-along-x": 0, "horizontal-aligned": 0, "touching-along-x": 0,
+        "front-of": 1, "near-along-y": 1, "depth-aligned": 1, "touching-along-y": 1,
+    }

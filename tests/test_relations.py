@@ -35,6 +35,13 @@ def holds(name, *boxes):
     return relation_holds(name, lo, hi)
 
 
+def test_a_relation_without_a_refinement_constraint_is_refused():
+    from stackitup_drake.relations.geometric import GeometricRelation
+
+    with pytest.raises(ValueError, match="'leaning-on'.*refinement"):
+        GeometricRelation("leaning-on", "front", "pair", lambda g: g.on_top(), "A leans on B")
+
+
 def test_library_has_all_relations_of_the_paper():
     assert len(FRONT_VIEW_RELATIONS) == 13
     assert len(DEPTH_RELATIONS) == 11

@@ -11,9 +11,11 @@ Given sampled centroids and the relation graph, find the nearest positions (L1) 
   sample, keeps that vertical order;
 - every block lies inside the workspace and rests on the table or on its supports.
 
-The sample fixes the discrete choices (which side, which axis, which edges align); the LP fixes the
-numbers. Relation constraints are soft (an L1 slack with a large weight), so a graph that asks for the
-impossible still gets the closest arrangement; the physical ones (no interpenetration, workspace) are hard.
+Each relation's rows come from its registry entry (``GeometricRelation.refine`` in relations/geometric.py;
+a stability pattern's from its descriptors); a relation the registry does not know is an error. The sample
+fixes the discrete choices (which side, which axis, which edges align); the LP fixes the numbers. Relation
+constraints are soft (an L1 slack with a large weight), so a graph that asks for the impossible still gets
+the closest arrangement; the physical ones (no interpenetration, workspace) are hard.
 Finally every block is dropped straight down onto whatever lies below it, so nothing floats.
 """
 
@@ -25,14 +27,19 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix
 
-from stackitup_drake.relations.geometric import TABLE
-from stackitup_drake.relations.tolerances import ALPHA, BETA, D_NEAR_REL, EPS_REL, GAP_REL
+from stackitup_drake.blocks import X, Y, Z
+from stackitup_drake.relations.geometric import GEOMETRIC_RELATIONS, TABLE, Refinement
+from stackitup_drake.relations.patterns import STABILITY_PATTERNS, TOUCHING, StabilityPattern
+from stackitup_drake.relations.tolerances import EPS_REL
 from stackitup_drake.synth.generator import WORKSPACE_HI, WORKSPACE_LO
 
-X, Y, Z = 0, 1, 2
 SLACK_WEIGHT = 100.0  # cost of violating a relation by 1 m, against 1 per metre moved
 COM_MARGIN = 0.006  # centre of mass this far inside its supports (the LP judge's knife edge is 2.5 mm)
 SIDE_MARGIN = 0.002  # gaps at least this big read as "apart"; inside tolerance bands by this much
+# Settling drops a block onto the highest top face under it, not only onto faces within CONTACT_TOL (as
+# contacts.support_contacts would): a block still in the air has no support contact yet. Footprints
+# overlapping by more than this in x and y land on each other.
+SETTLE_OVERLAP = 1e-6
 
 
 @dataclass
@@ -70,6 +77,9 @@ class _Expr:
 
 
 class _Problem:
+    """The LP under construction; the registry's ``Refinement.add`` functions write to it through the
+    building blocks below."""
+
     def __init__(self, sample: np.ndarray, sizes: np.ndarray):
         self.p = sample
         self.s = sizes
@@ -113,6 +123,21 @@ class _Problem:
         for u in (self.hi(i, a), self.hi(j, a)):
             for v in (self.lo(i, a), self.lo(j, a)):
                 self.ge(u - v - amount)
+
+    def overlap_share(self, i: int, j: int, a: int, fraction: float) -> None:
+        """Overlap along a at least 1.1 x ``fraction`` of the smaller extent."""
+        self.overlap_at_least(i, j, a, fraction * min(self.s[i, a], self.s[j, a]) * 1.1)
+
+    def apart(self, i: int, j: int, a: int) -> None:
+        """j after i along a with a gap that reads as a gap (beyond EPS)."""
+        self.ge(self.gap(i, j, a) - 1.3 * self.eps(i, j, a) - SIDE_MARGIN)
+
+    def off_centre(self, i: int, a: int, side: int) -> None:
+        """i wholly on the ``side`` (-1 or +1) of the table centre along a."""
+        if side < 0:
+            self.le(self.hi(i, a) + SIDE_MARGIN)
+        else:
+            self.ge(self.lo(i, a) - SIDE_MARGIN)
 
     def rests_on(self, i: int, j: int) -> None:
         self.eq(self.lo(i, Z) - self.hi(j, Z))
@@ -177,111 +202,39 @@ class _Problem:
         return best[1], best[2], best[3]
 
 
-def _pair_relation(P: _Problem, name: str, i: int, j: int) -> None:
-    e = P.eps
-    if name in ("supported-by-fully", "supported-by-partially", "vertical-aligned-centroid",
-                "vertical-aligned-left", "vertical-aligned-right"):
-        P.rests_on(i, j)
-    if name == "supported-by-fully":
-        P.inside(i, j)
-    elif name == "supported-by-partially":
-        for a in (X, Y):  # keep sticking out on the side the sample sticks out
-            if P.p[i, a] + P.s[i, a] / 2 > P.p[j, a] + P.s[j, a] / 2 + e(i, j, a):
-                P.ge(P.hi(i, a) - P.hi(j, a) - 1.5 * e(i, j, a))
-            elif P.p[i, a] - P.s[i, a] / 2 < P.p[j, a] - P.s[j, a] / 2 - e(i, j, a):
-                P.le(P.lo(i, a) - P.lo(j, a) + 1.5 * e(i, j, a))
-    elif name == "vertical-aligned-centroid":
-        P.align(i, j, X, "centre")
-        P.align(i, j, Y, "centre")
-    elif name == "vertical-aligned-left":
-        P.align(i, j, X, "lo")
-    elif name == "vertical-aligned-right":
-        P.align(i, j, X, "hi")
-    elif name in ("left-of", "front-of", "near-along-x", "near-along-y", "horizontal-aligned", "depth-aligned"):
-        a = X if name in ("left-of", "near-along-x", "horizontal-aligned") else Y
-        across = Y if a == X else X
-        P.same_level(i, j)
-        P.ge(P.gap(i, j, a))
-        if name in ("left-of", "front-of"):
-            P.le(P.gap(i, j, a) - 0.9 * GAP_REL * min(P.s[i, a], P.s[j, a]))
-            P.overlap_at_least(i, j, across, (ALPHA if a == X else BETA) * min(P.s[i, across], P.s[j, across]) * 1.1)
-        elif name.startswith("near"):
-            P.ge(P.gap(i, j, a) - 1.3 * e(i, j, a) - SIDE_MARGIN)
-            P.le(P.gap(i, j, a) - 0.8 * D_NEAR_REL * min(P.s[i, a], P.s[j, a]))
-            P.overlap_at_least(i, j, across, ALPHA * min(P.s[i, across], P.s[j, across]) * 1.1)
-        else:  # aligned across the row
-            P.align(i, j, across)
-    elif name in ("touching-along-x", "touching-along-y"):
-        a = X if name.endswith("x") else Y
-        across = Y if a == X else X
-        P.eq(P.gap(i, j, a))
-        P.overlap_at_least(i, j, across, ALPHA * min(P.s[i, across], P.s[j, across]) * 1.1)
-        P.overlap_at_least(i, j, Z, 1.5 * e(i, j, Z))
+# A pattern's contact kind -> the footprint rows of each of its contacts (top t on base b).
+_CONTACT_ROWS = {
+    "fully": lambda P, t, b: P.inside(t, b),
+    "covers": lambda P, t, b: P.inside(b, t),
+    "partially": None,
+    "overhang": None,
+    "any": None,
+}
 
 
-def _table_relation(P: _Problem, name: str, i: int) -> None:
-    m = SIDE_MARGIN
-    if name == "left-in":
-        P.le(P.hi(i, X) + m)
-    elif name == "right-in":
-        P.ge(P.lo(i, X) - m)
-    elif name == "front-in":
-        P.le(P.hi(i, Y) + m)
-    elif name == "back-in":
-        P.ge(P.lo(i, Y) - m)
-    elif name == "center-in":
-        for a in (X, Y):
-            P.le(P.c(i, a) - 0.5 * EPS_REL * P.s[i, a])
-            P.ge(P.c(i, a) + 0.5 * EPS_REL * P.s[i, a])
+def _geometric_refinement(name: str) -> Refinement:
+    rel = GEOMETRIC_RELATIONS.get(name)
+    if rel is None:
+        raise ValueError(f"no refinement constraint for relation {name!r}: not in the relation registry")
+    return rel.refine
 
 
-def _line(P: _Problem, blocks: list[int], along: int) -> None:
-    across = Y if along == X else X
-    order = sorted(blocks, key=lambda i: P.p[i, along])
-    spacing = P.new_var()
-    for a, b in zip(order[:-1], order[1:]):
-        P.same_level(a, b)
-        P.eq(P.c(a, across) - P.c(b, across))
-        P.eq(P.c(b, along) - P.c(a, along) - spacing)
-        P.ge(P.gap(a, b, along))
-
-
-def _grid(P: _Problem, blocks: list[int], compact: bool) -> None:
-    from stackitup_drake.relations.geometric import _clusters_1d
-
-    idx = np.array(blocks)
-    med = np.median(P.s[idx], axis=0)
-    cols = _clusters_1d(P.p[idx, X], 0.5 * med[X])
-    rows = _clusters_1d(P.p[idx, Y], 0.5 * med[Y])
-    for a, b in zip(idx[:-1], idx[1:]):
-        P.same_level(int(a), int(b))
-    for labels, axis, other in ((cols, X, Y), (rows, Y, X)):
-        for k in range(labels.max() + 1):  # one column shares x (one row shares y)
-            members = idx[labels == k]
-            for a, b in zip(members[:-1], members[1:]):
-                P.eq(P.c(int(a), axis) - P.c(int(b), axis))
-        # neighbours along the other axis: touching (compact) or apart (sparse)
-        for k in range(labels.max() + 1):
-            members = sorted(idx[labels == k], key=lambda i: P.p[i, other])
-            for a, b in zip(members[:-1], members[1:]):
-                if compact:
-                    P.eq(P.gap(int(a), int(b), other))
-                else:
-                    P.ge(P.gap(int(a), int(b), other) - 1.3 * P.eps(int(a), int(b), other) - SIDE_MARGIN)
-
-
-def _pattern(P: _Problem, name: str, base: list[int], top: list[int]) -> None:
-    from stackitup_drake.relations.patterns import STABILITY_PATTERNS
-
+def _pattern_refinement(name: str) -> StabilityPattern:
     p = STABILITY_PATTERNS[name]
+    if p.contact not in _CONTACT_ROWS:
+        raise ValueError(f"no refinement constraint for pattern {name!r}: unknown contact kind {p.contact!r}")
+    return p
+
+
+def _pattern(P: _Problem, p: StabilityPattern, base: list[int], top: list[int]) -> None:
+    """The pattern's descriptors as rows: contacts, centre of mass, tops within bases, touching clauses."""
+    contact = _CONTACT_ROWS[p.contact]
     for t in top:
         under = [b for b in base if _overlaps_xy(P, t, b)] or base
         for b in under:
             P.rests_on(t, b)
-            if p.contact == "fully":
-                P.inside(t, b)
-            elif p.contact == "covers":
-                P.inside(b, t)
+            if contact is not None:
+                contact(P, t, b)
         P.com_over(t, under)
     if p.tops_within_bases:
         for t in top:
@@ -292,15 +245,14 @@ def _pattern(P: _Problem, name: str, base: list[int], top: list[int]) -> None:
                 P.le(P.hi(t, a) - P.hi(right, a))
     for tier, clauses in ((base, p.base_clauses), (top, p.top_clauses)):
         for clause in clauses:
-            if clause.relations == ("touching-along-x", "touching-along-y"):
+            if clause.relations == TOUCHING.relations:  # other clauses hold through the graph's own relations
                 for a, b in zip(tier[:-1], tier[1:]):
                     axis, first, second = P.sides(a, b)
                     if axis != Z:
-                        gap = P.gap(first, second, axis)
                         if clause.negate:
-                            P.ge(gap - 1.3 * P.eps(first, second, axis) - SIDE_MARGIN)
+                            P.apart(first, second, axis)
                         else:
-                            P.eq(gap)
+                            P.eq(P.gap(first, second, axis))
 
 
 def _overlaps_xy(P: _Problem, i: int, j: int) -> bool:
@@ -335,27 +287,20 @@ def refine(
     P = _Problem(sample, sizes)
     P.com_weight = com_weight
     P.hidden_rows = {index[b] for b in hidden if b in index}
+    specs = [_pattern_refinement(r.type) if r.is_pattern else _geometric_refinement(r.type) for r in relations]
     supported: dict[int, list[int]] = {}
-    for r in relations:
-        args = [index[a] for a in r.args if a != TABLE]
-        if r.type.startswith(("supported-by", "vertical-aligned")):
-            supported.setdefault(args[0], []).append(args[1])
-        if r.base:
+    for r, spec in zip(relations, specs):
+        if r.is_pattern:
             for t in r.top:
                 supported.setdefault(index[t], []).extend(index[b] for b in r.base)
+        elif spec.rests:
+            supported.setdefault(index[r.args[0]], []).append(index[r.args[1]])
     P.loads = _loads(supported, n)
-    for r in relations:
-        args = [index[a] for a in r.args if a != TABLE]
-        if TABLE in r.args:
-            _table_relation(P, r.type, args[0])
-        elif r.base or r.top:
-            _pattern(P, r.type, [index[b] for b in r.base], [index[t] for t in r.top])
-        elif r.type.endswith("in-a-line"):
-            _line(P, args, X if r.type.startswith("horizontal") else Y)
-        elif r.type.startswith("regular-grid"):
-            _grid(P, args, compact=r.type.endswith("compact"))
-        elif len(args) == 2:
-            _pair_relation(P, r.type, args[0], args[1])
+    for r, spec in zip(relations, specs):
+        if r.is_pattern:
+            _pattern(P, spec, [index[b] for b in r.base], [index[t] for t in r.top])
+        else:
+            spec.add(P, [index[a] for a in r.args if a != TABLE])
     hover = {index[b]: z for b, z in (floating or {}).items() if b in index}
     for i in range(n):
         if i in hover:
@@ -410,22 +355,16 @@ def _loads(supported: dict[int, list[int]], n: int) -> dict[int, list[int]]:
     return loads
 
 
-# Pair relations that say on which side of i block j lies: (axis, i first). Where the graph says it, the
-# sample does not get to choose: a sample that has the pair the other way round would otherwise have the
-# hard no-interpenetration row contradict the relation.
-_SIDE_OF = {
-    "left-of": X, "near-along-x": X, "horizontal-aligned": X, "touching-along-x": X,
-    "front-of": Y, "near-along-y": Y, "depth-aligned": Y, "touching-along-y": Y,
-}
-
-
 def _implied_sides(relations: list, index: dict) -> dict[tuple[int, int], tuple[int, int, int]]:
-    """(i, j) with i < j -> (axis, first, second) for the pairs whose separation the graph fixes."""
+    """(i, j) with i < j -> (axis, first, second) for the pairs whose side the graph fixes (relations whose
+    refinement ``precedes``): the sample does not get to choose, else a sample with the pair the other way
+    round would have the hard no-interpenetration row contradict the relation."""
     out: dict[tuple[int, int], tuple[int, int, int]] = {}
     for r in relations:
-        if r.type in _SIDE_OF and TABLE not in r.args:
+        rel = GEOMETRIC_RELATIONS.get(r.type)
+        if rel is not None and rel.refine.precedes is not None and TABLE not in r.args:
             i, j = index[r.args[0]], index[r.args[1]]
-            out.setdefault((min(i, j), max(i, j)), (_SIDE_OF[r.type], i, j))
+            out.setdefault((min(i, j), max(i, j)), (rel.refine.precedes, i, j))
     return out
 
 
@@ -499,7 +438,7 @@ def _settle(positions: np.ndarray, sizes: np.ndarray, keep: set[int] = frozenset
             d = np.minimum(p[i, :2] + sizes[i, :2] / 2, p[j, :2] + sizes[j, :2] / 2) - np.maximum(
                 p[i, :2] - sizes[i, :2] / 2, p[j, :2] - sizes[j, :2] / 2)
             top_j = p[j, Z] + sizes[j, Z] / 2
-            if np.all(d > 1e-6) and top_j <= p[i, Z] + 1e-9:
+            if np.all(d > SETTLE_OVERLAP) and top_j <= p[i, Z] + 1e-9:  # under i's centre
                 floor = max(floor, top_j)
         if i not in keep:
             p[i, Z] = floor + sizes[i, Z] / 2

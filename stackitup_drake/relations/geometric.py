@@ -11,6 +11,9 @@ front view of any 3D structure (a 3D relation implies its front-view counterpart
 that needs distinct depths simply does not hold.
 
 Order of arguments: ``R(A, B)`` reads "A is R of/to B" with A the left, front, or upper block.
+
+A relation is one entry of :data:`GEOMETRIC_RELATIONS`: its classifier h_R and its :class:`Refinement`, the
+rows the refinement LP (grounding/refine.py) adds to make it hold; an entry without one is refused.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from typing import Callable
 
 import numpy as np
 
+from stackitup_drake.blocks import X, Y, Z
 from stackitup_drake.relations.tolerances import (
     ALPHA,
     BETA,
@@ -35,7 +39,6 @@ from stackitup_drake.relations.tolerances import (
     SPACING_REL,
 )
 
-X, Y, Z = 0, 1, 2
 TABLE = "table"  # the argument name of the table in table relations
 _FRONT_DEPTH = 1.0  # depth given to every extruded front-view box (any common value works)
 
@@ -365,18 +368,178 @@ def _random_split_grid_sparse(lo: np.ndarray, hi: np.ndarray) -> bool:
     return not (footprint_fill(lo, hi) >= FILL_COMPACT and touching_connected(lo, hi))
 
 
+# --- refinement: the rows that make each relation hold in the refinement LP ------------------------------
+# Each ``add(P, blocks)`` adds its rows to P, the refinement problem of grounding/refine.py, over the block
+# indices of one instance (argument order, the table left out). P's sample (P.p) and sizes (P.s) make the
+# discrete choices (which side sticks out, which edges align); its building blocks keep the rows inside
+# the classifiers' tolerance bands.
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """A relation's constraint in the refinement LP."""
+
+    add: Callable  # (problem, blocks) -> None: adds the rows
+    rests: bool = False  # A rests on B: B is among A's supports (centre of mass, loads, vertical order)
+    precedes: int | None = None  # A precedes B along this axis: the side no-interpenetration keeps
+
+
+def _across(a: int) -> int:
+    return Y if a == X else X
+
+
+def _lp_supported_fully(P, blocks) -> None:
+    i, j = blocks
+    P.rests_on(i, j)
+    P.inside(i, j)
+
+
+def _lp_supported_partially(P, blocks) -> None:
+    i, j = blocks
+    P.rests_on(i, j)
+    e = P.eps
+    for a in (X, Y):  # keep sticking out on the side the sample sticks out
+        if P.p[i, a] + P.s[i, a] / 2 > P.p[j, a] + P.s[j, a] / 2 + e(i, j, a):
+            P.ge(P.hi(i, a) - P.hi(j, a) - 1.5 * e(i, j, a))
+        elif P.p[i, a] - P.s[i, a] / 2 < P.p[j, a] - P.s[j, a] / 2 - e(i, j, a):
+            P.le(P.lo(i, a) - P.lo(j, a) + 1.5 * e(i, j, a))
+
+
+def _lp_stacked(*aligned: tuple[int, str]) -> Refinement:
+    """A rests on B, their (axis, "centre" | "lo" | "hi") coinciding."""
+
+    def add(P, blocks) -> None:
+        i, j = blocks
+        P.rests_on(i, j)
+        for a, which in aligned:
+            P.align(i, j, a, which)
+
+    return Refinement(add, rests=True)
+
+
+def _lp_beside(a: int, then: Callable) -> Refinement:
+    """A before B along ``a`` on the same level, then ``then(P, i, j, across)``."""
+
+    def add(P, blocks) -> None:
+        i, j = blocks
+        P.same_level(i, j)
+        P.ge(P.gap(i, j, a))
+        then(P, i, j, _across(a))
+
+    return Refinement(add, precedes=a)
+
+
+def _lp_just_beside(a: int, across_fraction: float) -> Refinement:
+    """left-of, front-of: a gap under GAP, overlapping across by the fraction."""
+
+    def then(P, i, j, across) -> None:
+        P.le(P.gap(i, j, a) - 0.9 * GAP_REL * min(P.s[i, a], P.s[j, a]))
+        P.overlap_share(i, j, across, across_fraction)
+
+    return _lp_beside(a, then)
+
+
+def _lp_near(a: int) -> Refinement:
+    def then(P, i, j, across) -> None:
+        P.apart(i, j, a)
+        P.le(P.gap(i, j, a) - 0.8 * D_NEAR_REL * min(P.s[i, a], P.s[j, a]))
+        P.overlap_share(i, j, across, ALPHA)
+
+    return _lp_beside(a, then)
+
+
+def _lp_aligned_beside(a: int) -> Refinement:
+    """A centre or side in line across (the closest in the sample)."""
+    return _lp_beside(a, lambda P, i, j, across: P.align(i, j, across))
+
+
+def _lp_touching(a: int) -> Refinement:
+    def add(P, blocks) -> None:
+        i, j = blocks
+        P.eq(P.gap(i, j, a))
+        P.overlap_share(i, j, _across(a), ALPHA)
+        P.overlap_at_least(i, j, Z, 1.5 * P.eps(i, j, Z))
+
+    return Refinement(add, precedes=a)
+
+
+def _lp_table_side(a: int, side: int) -> Refinement:
+    def add(P, blocks) -> None:
+        P.off_centre(blocks[0], a, side)
+
+    return Refinement(add)
+
+
+def _lp_center_in(P, blocks) -> None:
+    i = blocks[0]
+    for a in (X, Y):
+        P.le(P.c(i, a) - 0.5 * EPS_REL * P.s[i, a])
+        P.ge(P.c(i, a) + 0.5 * EPS_REL * P.s[i, a])
+
+
+def _lp_line(along: int) -> Refinement:
+    """Neighbours in sample order: same level, in line across, one common spacing, not overlapping."""
+    across = _across(along)
+
+    def add(P, blocks) -> None:
+        order = sorted(blocks, key=lambda i: P.p[i, along])
+        spacing = P.new_var()
+        for a, b in zip(order[:-1], order[1:]):
+            P.same_level(a, b)
+            P.eq(P.c(a, across) - P.c(b, across))
+            P.eq(P.c(b, along) - P.c(a, along) - spacing)
+            P.ge(P.gap(a, b, along))
+
+    return Refinement(add)
+
+
+def _lp_grid(compact: bool) -> Refinement:
+    """The sample's columns share x and rows share y; neighbours touch (compact) or stand apart (sparse)."""
+
+    def add(P, blocks) -> None:
+        idx = np.array(blocks)
+        med = np.median(P.s[idx], axis=0)
+        cols = _clusters_1d(P.p[idx, X], 0.5 * med[X])
+        rows = _clusters_1d(P.p[idx, Y], 0.5 * med[Y])
+        for a, b in zip(idx[:-1], idx[1:]):
+            P.same_level(int(a), int(b))
+        for labels, axis, other in ((cols, X, Y), (rows, Y, X)):
+            for k in range(labels.max() + 1):
+                members = idx[labels == k]
+                for a, b in zip(members[:-1], members[1:]):
+                    P.eq(P.c(int(a), axis) - P.c(int(b), axis))
+            for k in range(labels.max() + 1):
+                members = sorted(idx[labels == k], key=lambda i: P.p[i, other])
+                for a, b in zip(members[:-1], members[1:]):
+                    if compact:
+                        P.eq(P.gap(int(a), int(b), other))
+                    else:
+                        P.apart(int(a), int(b), other)
+
+    return Refinement(add)
+
+
+def _lp_none(P, blocks) -> None:
+    """An irregular tiling has no linear form: the sample's layout and no-interpenetration keep it."""
+
+
 # --- the library ------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class GeometricRelation:
-    """One relation: its name, plane, kind of arguments and classifier h_R."""
+    """One relation: its name, plane, kind of arguments, classifier h_R and refinement constraint."""
 
     name: str
     view: str  # "front" (x-z plane, readable from a sketch) or "depth" (x-y plane)
     kind: str  # "pair" (A, B) | "table" (block, table) | "group" (n blocks)
     classifier: Callable
     description: str
+    refine: Refinement | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.refine, Refinement):
+            raise ValueError(f"relation {self.name!r} has no refinement constraint (refine=Refinement(...))")
 
     @property
     def arity(self) -> int | None:
@@ -384,39 +547,64 @@ class GeometricRelation:
         return None if self.kind == "group" else 2
 
 
-def _rel(name, view, kind, fn, description) -> GeometricRelation:
-    return GeometricRelation(name, view, kind, fn, description)
+def _rel(name, view, kind, fn, refine, description) -> GeometricRelation:
+    if callable(refine):
+        refine = Refinement(refine)
+    return GeometricRelation(name, view, kind, fn, description, refine)
 
 
 GEOMETRIC_RELATIONS: dict[str, GeometricRelation] = {
     r.name: r
     for r in [
         # front view (x-z plane): 13
-        _rel("left-of", "front", "pair", _left_of, "A is just left of B on the same level"),
-        _rel("left-in", "front", "table", _left_in, "the block lies left of the table centre"),
-        _rel("right-in", "front", "table", _right_in, "the block lies right of the table centre"),
-        _rel("center-in", "front", "table", _center_in, "the block is centred on the table"),
-        _rel("supported-by-partially", "front", "pair", _supported_by_partially, "A rests on B, partly over it"),
-        _rel("supported-by-fully", "front", "pair", _supported_by_fully, "A rests on B, entirely over it"),
-        _rel("horizontal-aligned", "front", "pair", _horizontal_aligned, "A and B side by side at the same depth"),
-        _rel("vertical-aligned-centroid", "front", "pair", _vertical_aligned_centroid, "A on B, centres aligned"),
-        _rel("vertical-aligned-left", "front", "pair", _vertical_aligned_left, "A on B, left sides aligned"),
-        _rel("vertical-aligned-right", "front", "pair", _vertical_aligned_right, "A on B, right sides aligned"),
-        _rel("horizontal-aligned-in-a-line", "front", "group", _horizontal_aligned_in_a_line, "a regular row"),
-        _rel("touching-along-x", "front", "pair", _touching_along_x, "A's right face meets B's left face"),
-        _rel("near-along-x", "front", "pair", _near_along_x, "A is left of B with a small gap"),
+        _rel("left-of", "front", "pair", _left_of, _lp_just_beside(X, ALPHA),
+             "A is just left of B on the same level"),
+        _rel("left-in", "front", "table", _left_in, _lp_table_side(X, -1),
+             "the block lies left of the table centre"),
+        _rel("right-in", "front", "table", _right_in, _lp_table_side(X, +1),
+             "the block lies right of the table centre"),
+        _rel("center-in", "front", "table", _center_in, _lp_center_in, "the block is centred on the table"),
+        _rel("supported-by-partially", "front", "pair", _supported_by_partially, Refinement(_lp_supported_partially, rests=True),
+             "A rests on B, partly over it"),
+        _rel("supported-by-fully", "front", "pair", _supported_by_fully, Refinement(_lp_supported_fully, rests=True),
+             "A rests on B, entirely over it"),
+        _rel("horizontal-aligned", "front", "pair", _horizontal_aligned, _lp_aligned_beside(X),
+             "A and B side by side at the same depth"),
+        _rel("vertical-aligned-centroid", "front", "pair", _vertical_aligned_centroid,
+             _lp_stacked((X, "centre"), (Y, "centre")), "A on B, centres aligned"),
+        _rel("vertical-aligned-left", "front", "pair", _vertical_aligned_left, _lp_stacked((X, "lo")),
+             "A on B, left sides aligned"),
+        _rel("vertical-aligned-right", "front", "pair", _vertical_aligned_right, _lp_stacked((X, "hi")),
+             "A on B, right sides aligned"),
+        _rel("horizontal-aligned-in-a-line", "front", "group", _horizontal_aligned_in_a_line, _lp_line(X),
+             "a regular row"),
+        _rel("touching-along-x", "front", "pair", _touching_along_x, _lp_touching(X),
+             "A's right face meets B's left face"),
+        _rel("near-along-x", "front", "pair", _near_along_x, _lp_near(X),
+             "A is left of B with a small gap"),
         # depth (x-y plane): 11
-        _rel("front-of", "depth", "pair", _front_of, "A is just in front of B on the same level"),
-        _rel("front-in", "depth", "table", _front_in, "the block lies in front of the table centre"),
-        _rel("back-in", "depth", "table", _back_in, "the block lies behind the table centre"),
-        _rel("touching-along-y", "depth", "pair", _touching_along_y, "A's back face meets B's front face"),
-        _rel("near-along-y", "depth", "pair", _near_along_y, "A is in front of B with a small gap"),
-        _rel("depth-aligned", "depth", "pair", _depth_aligned, "A in front of B, x centres or sides aligned"),
-        _rel("depth-aligned-in-a-line", "depth", "group", _depth_aligned_in_a_line, "a regular file front to back"),
-        _rel("regular-grid-sparse", "depth", "group", _regular_grid_sparse, "a regular grid with gaps"),
-        _rel("regular-grid-compact", "depth", "group", _regular_grid_compact, "a regular grid, blocks touching"),
-        _rel("random-split-grid-sparse", "depth", "group", _random_split_grid_sparse, "an irregular near-cover"),
-        _rel("random-split-grid-compact", "depth", "group", _random_split_grid_compact, "an irregular tiling"),
+        _rel("front-of", "depth", "pair", _front_of, _lp_just_beside(Y, BETA),
+             "A is just in front of B on the same level"),
+        _rel("front-in", "depth", "table", _front_in, _lp_table_side(Y, -1),
+             "the block lies in front of the table centre"),
+        _rel("back-in", "depth", "table", _back_in, _lp_table_side(Y, +1),
+             "the block lies behind the table centre"),
+        _rel("touching-along-y", "depth", "pair", _touching_along_y, _lp_touching(Y),
+             "A's back face meets B's front face"),
+        _rel("near-along-y", "depth", "pair", _near_along_y, _lp_near(Y),
+             "A is in front of B with a small gap"),
+        _rel("depth-aligned", "depth", "pair", _depth_aligned, _lp_aligned_beside(Y),
+             "A in front of B, x centres or sides aligned"),
+        _rel("depth-aligned-in-a-line", "depth", "group", _depth_aligned_in_a_line, _lp_line(Y),
+             "a regular file front to back"),
+        _rel("regular-grid-sparse", "depth", "group", _regular_grid_sparse, _lp_grid(compact=False),
+             "a regular grid with gaps"),
+        _rel("regular-grid-compact", "depth", "group", _regular_grid_compact, _lp_grid(compact=True),
+             "a regular grid, blocks touching"),
+        _rel("random-split-grid-sparse", "depth", "group", _random_split_grid_sparse, _lp_none,
+             "an irregular near-cover"),
+        _rel("random-split-grid-compact", "depth", "group", _random_split_grid_compact, _lp_none,
+             "an irregular tiling"),
     ]
 }
 FRONT_VIEW_RELATIONS = [n for n, r in GEOMETRIC_RELATIONS.items() if r.view == "front"]
