@@ -198,6 +198,47 @@ def test_colour_no_type_has_is_an_error(workshop, tmp_path):
         read_sketch(path, workshop)
 
 
+TRIO = BlockLibrary.from_dict({"name": "trio", "units": "m", "types": {
+    "cube": {"size": [0.03, 0.03, 0.03], "color": "#e6194b", "mass": 0.03},
+    "plank": {"size": [0.18, 0.03, 0.03], "color": "#f58231", "mass": 0.1},
+    "post": {"size": [0.03, 0.03, 0.12], "color": "#4363d8", "mass": 0.1},
+}})
+TRIO_BRIDGE = [["post", -0.09, 0.0, -0.06, 0.12], ["post", 0.06, 0.0, 0.09, 0.12],
+               ["plank", -0.09, 0.12, 0.09, 0.15], ["cube", -0.015, 0.15, 0.015, 0.18]]
+
+
+def test_drifted_outline_colour_takes_its_clearly_nearest_type_with_a_warning(tmp_path):
+    """Posts drawn in a cyan 26 colour units off the library's blue (and far from the other types) are read
+    as posts, with a warning and a lowered confidence; the sketch is not refused."""
+    drifted = TRIO.to_dict()
+    drifted["types"]["post"]["color"] = "#30c0e8"
+    _, path = _render(TRIO_BRIDGE, BlockLibrary.from_dict(drifted), tmp_path, "drifted", style="marker", seed=3)
+    sketch = read_sketch(path, TRIO)
+    assert sorted(sketch.types) == sorted(b[0] for b in TRIO_BRIDGE)
+    posts = [b for b in sketch.boxes if b.type == "post"]
+    assert len(posts) == 2 and all(b.confidence < 0.9 for b in posts)
+    assert sum("off every type's colour" in w and "post" in w for w in sketch.warnings) == 2
+    assert all(b.confidence > 0.9 for b in sketch.boxes if b.type != "post")
+
+
+def test_colour_and_shape_together_decide_the_type():
+    """Cubes drawn 1:1 in a red drifted towards the orange of a 6:1 plank are cubes (the shape decides
+    between the two near colours); a box whose shape fits no type of a plausible colour keeps its colour's
+    type with a low confidence and a warning. Far colours never trade for shape."""
+    red, orange, blue = hex_to_lab(["#e6194b", "#f58231", "#4363d8"])
+    reddish = red + 0.65 * (orange - red)  # nearer orange than red
+    sizes = np.array([[30, 30], [31, 29], [180, 30], [30, 120]], float)
+    fit = assign_types(sizes, np.array([reddish, reddish, orange, blue]), TRIO)
+    assert fit.types == ["cube", "cube", "plank", "post"]
+    assert len(fit.warnings) == 2 and all("read as cube" in w for w in fit.warnings)
+    assert 0.3 < fit.confidence[0] < 0.9 and fit.confidence[2] > 0.9
+    # a blue box drawn 1:1: no type of a colour near blue is 1:1, so it stays a post, in doubt
+    fit = assign_types(np.array([[30, 30], [180, 30], [30, 120]], float), np.array([blue, orange, blue]), TRIO)
+    assert fit.types == ["post", "plank", "post"]
+    assert fit.confidence[0] <= 0.3 and fit.confidence[2] > 0.9
+    assert len(fit.warnings) == 1 and "low confidence" in fit.warnings[0]
+
+
 # ----------------------------------------------------------------------------------------------- type fit
 
 

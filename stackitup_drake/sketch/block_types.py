@@ -17,7 +17,7 @@ small or large) gets a low confidence, a well-determined box a confidence near 1
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -33,6 +33,22 @@ SIGMA_LOG = 0.15
 # rendered photos up to 19; CIEDE2000 saturates for large differences (yellow vs green is only 25), so the
 # bound stays below that.
 COLOUR_MATCH_MAX = 22.0
+# Past COLOUR_MATCH_MAX, up to COLOUR_DRIFT_MAX, an outline whose colour drifted (marker fill mixing, pencil,
+# white balance) still takes its nearest type when that type is clearly nearest: the runner-up is at least
+# COLOUR_CLEAR_MARGIN further. It is read with a warning; a colour farther than that from every type, or
+# about as near two types, is refused.
+COLOUR_DRIFT_MAX = 35.0
+COLOUR_CLEAR_MARGIN = 10.0
+# Colour and shape together: a labelled box whose proportions or size at the fitted scale are off its
+# colour's type by more than SHAPE_CONTRADICTS (log error: a factor 1.6, three times SIGMA_LOG) is
+# reconsidered. Each type then costs its shape misfit (the Cauchy cost of the fit) plus
+# ((d - d_nearest) / COLOUR_SIGMA)^2 for its colour distance d; the box takes another type when that one is
+# cheaper by SWITCH_MARGIN, else it keeps its colour's type with a low confidence. COLOUR_SIGMA is the
+# spread of a drawn outline around its type's colour (the dev scans lie within ~8 of it).
+SHAPE_CONTRADICTS = 0.47
+COLOUR_SIGMA = 6.0
+SWITCH_MARGIN = 2.0
+DOUBTFUL_CONFIDENCE = 0.3  # at most this confidence for a box whose shape contradicts its only plausible type
 NEUTRAL_CHROMA = 14.0  # an outline less colourful than this is dark ink / pencil, unless a library colour is close
 NEUTRAL_MATCH_MAX = 12.0  # ... within this
 LIB_NEUTRAL_CHROMA = 2 * NEUTRAL_CHROMA  # a library colour this unsaturated (navy, charcoal) may label dark ink
@@ -61,6 +77,7 @@ class TypeFit:
     mode: str  # "colour", "shape", "mixed" (some boxes by colour, the rest by shape) or "given"
     cost: float = 0.0
     by_colour: np.ndarray | None = None  # which boxes got their type from their colour
+    warnings: list[str] = field(default_factory=list)  # what the reader was unsure of, one line each
 
 
 # ----------------------------------------------------------------------------------------------- colour
@@ -232,9 +249,12 @@ def assign_types(
 
     The mode is decided per sketch: a box is colour-labelled when its outline is chromatic or close to a
     library colour (a library may hold a dark colour such as navy); every other box is inferred from its
-    shape with the scale fitted to all boxes. A chromatic outline far from every library colour is an
-    error. A sketch whose boxes all carry the same colour while their shapes disagree with that one type is
-    read as drawn with a coloured pen (shape mode).
+    shape with the scale fitted to all boxes. A drifted outline colour takes its nearest type when that
+    type is clearly nearest (with a warning); a chromatic outline far from every library colour, or about
+    as near two of them, is an error. A labelled box whose shape contradicts its colour's type takes the
+    type that explains colour and shape best, or keeps its colour's type with a low confidence and a
+    warning. A sketch whose boxes all carry the same colour while their shapes disagree with that one type
+    is read as drawn with a coloured pen (shape mode).
     """
     sizes = np.asarray(sizes, float).reshape(-1, 2)
     n = len(sizes)
@@ -252,11 +272,18 @@ def assign_types(
     # A neutral (grey/black) outline is labelled only by a close library colour that is itself near-neutral.
     lib_neutral = np.hypot(lib_lab[:, 1], lib_lab[:, 2]) < LIB_NEUTRAL_CHROMA
     labelled = np.where(neutral, (dbest <= NEUTRAL_MATCH_MAX) & lib_neutral[best], True)
+    d2 = d[np.arange(n), order[:, 1]] if len(library) > 1 else np.full(n, np.inf)
+    warnings = []
     for i in np.flatnonzero(labelled & ~neutral & (dbest > COLOUR_MATCH_MAX)):
         near = library.names[best[i]]
+        if dbest[i] <= COLOUR_DRIFT_MAX and d2[i] - dbest[i] >= COLOUR_CLEAR_MARGIN:
+            warnings.append(f"{box_names[i]} is outlined in {lab_hex(colours_lab[i])}, off every type's colour; "
+                            f"read as the nearest, {near} {library[near].color} (colour difference {dbest[i]:.0f})")
+            continue
+        runner_up = f", then {library.names[order[i, 1]]} at {d2[i]:.0f}" if len(library) > 1 else ""
         raise SketchError(
             f"{where}: {box_names[i]} is outlined in {lab_hex(colours_lab[i])}, which is not the colour of any "
-            f"block type (nearest: {near} {library[near].color}, colour difference {dbest[i]:.0f}); "
+            f"block type (nearest: {near} {library[near].color}, colour difference {dbest[i]:.0f}{runner_up}); "
             "draw it in a type's colour or in dark ink"
         )
     if not labelled.any():
@@ -268,13 +295,54 @@ def assign_types(
         free = fit_types(sizes, library)
         if fit.cost - free.cost > max(PEN_COST_MARGIN, PEN_COST_PER_BOX * n):
             return free
-    # Colour confidence: the margin to the second-nearest library colour, discounted for a distant match.
-    if len(library) > 1:
-        d2 = d[np.arange(n), order[:, 1]]
-        cc = ((1.0 - np.exp(-(d2 - dbest) / COLOUR_CONF_MARGIN))
-              * np.exp(-np.maximum(0.0, dbest - COLOUR_CONF_FREE) / COLOUR_CONF_DECAY))
-    else:
-        cc = np.exp(-np.maximum(0.0, dbest - COLOUR_CONF_FREE) / COLOUR_CONF_DECAY)
+    switched, doubtful, shape_warnings = _colour_and_shape(sizes, d, dbest, labelled, known, fit.scale, library,
+                                                           box_names)
+    warnings += shape_warnings
+    if switched:
+        known = [switched[i][0] if i in switched else k for i, k in enumerate(known)]
+        fit = fit_types(sizes, library, known)
+    # Colour confidence: the margin to the nearest other library colour, discounted for a distant match.
+    cc = np.exp(-np.maximum(0.0, dbest - COLOUR_CONF_FREE) / COLOUR_CONF_DECAY)
+    if len(library) > 1:  # the colour confidence of the type each box now has
+        chosen = np.array([library.names.index(t) for t in fit.types])
+        d_chosen = d[np.arange(n), chosen]
+        d_other = np.where(chosen == order[:, 0], d2, dbest)
+        cc = ((1.0 - np.exp(-np.maximum(0.0, d_other - d_chosen) / COLOUR_CONF_MARGIN))
+              * np.exp(-np.maximum(0.0, d_chosen - COLOUR_CONF_FREE) / COLOUR_CONF_DECAY))
     conf = np.where(labelled, np.clip(cc, 0.0, 1.0), fit.confidence)
+    conf = np.where(doubtful, np.minimum(conf, DOUBTFUL_CONFIDENCE), conf)
+    for i, (_, margin) in switched.items():
+        conf[i] = 1.0 - np.exp(-margin / (2 * SWITCH_MARGIN))
     mode = "colour" if labelled.all() else "mixed"
-    return TypeFit(fit.types, conf, fit.scale, mode, fit.cost, labelled)
+    return TypeFit(fit.types, conf, fit.scale, mode, fit.cost, labelled, warnings)
+
+
+def _colour_and_shape(sizes, d, dbest, labelled, known, scale, library, box_names):
+    """Labelled boxes whose shape contradicts their colour's type (see SHAPE_CONTRADICTS): the type that
+    explains colour and shape best. Returns {box: (new type, its cost margin)} for the boxes that change
+    type, which boxes stay doubtful, and a warning for each box reconsidered."""
+    names = library.names
+    log_wh, log_t = np.log(sizes), _front_sizes(library)
+    u = np.array([np.log(scale)])
+    errors = size_errors(sizes, library, scale)  # (N, T)
+    shape_cost = _pair_costs(log_wh, log_t, u)[0]  # (N, T)
+    colour_cost = np.where(d <= COLOUR_DRIFT_MAX, ((d - dbest[:, None]) / COLOUR_SIGMA) ** 2, np.inf)
+    total = shape_cost + colour_cost
+    switched, doubtful, warnings = {}, np.zeros(len(sizes), bool), []
+    for i in np.flatnonzero(labelled):
+        t = names.index(known[i])
+        if errors[i, t] <= SHAPE_CONTRADICTS:
+            continue
+        w_h = f"{sizes[i, 0] / sizes[i, 1]:.2g}:1"
+        t_wh = f"{library[known[i]].size[0] / library[known[i]].size[2]:.2g}:1"
+        alt = int(np.argmin(total[i]))
+        if alt != t and total[i, t] - total[i, alt] >= SWITCH_MARGIN and errors[i, alt] <= SHAPE_CONTRADICTS:
+            warnings.append(f"{box_names[i]} has the colour of {known[i]} ({t_wh}) but is drawn {w_h}: read as "
+                            f"{names[alt]}, which explains its colour and shape best")
+            runner_up = np.partition(total[i], 1)[1]
+            switched[int(i)] = (names[alt], float(runner_up - total[i, alt]))
+        else:
+            doubtful[i] = True
+            warnings.append(f"{box_names[i]} has the colour of {known[i]} but its size and proportions ({w_h}, "
+                            f"the type {t_wh}) do not fit it; kept as {known[i]} with low confidence")
+    return switched, doubtful, warnings

@@ -50,6 +50,7 @@ class Sketch:
     image: str | None
     scale_m_per_px: float
     boxes: list[SketchBox] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # what the reader was unsure of, one line each
 
     def boxes_m(self) -> np.ndarray:
         """(N, 4) array of [x0, z0, x1, z1] in metres."""
@@ -68,8 +69,10 @@ class Sketch:
             "image": self.image,
             "scale_m_per_px": float(self.scale_m_per_px),
             "boxes": [b.to_dict() for b in self.boxes],
+            "warnings": list(self.warnings),
         }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Sketch:
-        return cls(d.get("image"), float(d["scale_m_per_px"]), [SketchBox.from_dict(b) for b in d["boxes"]])
+        return cls(d.get("image"), float(d["scale_m_per_px"]), [SketchBox.from_dict(b) for b in d["boxes"]],
+                   [str(w) for w in d.get("warnings", [])])

@@ -219,5 +219,5 @@ def build_sketch(boxes_px: np.ndarray, fit: TypeFit, image: str | None) -> Sketc
         box_m = [s * (x0 - x_c), s * (y_table - y1), s * (x1 - x_c), s * (y_table - y0)]
         out.append(SketchBox(new_id, fit.types[i], float(fit.confidence[i]), [float(v) for v in boxes_px[i]],
                              [float(v) for v in box_m]))
-    return Sketch(image, float(s), out)
+    return Sketch(image, float(s), out, list(fit.warnings))
 
