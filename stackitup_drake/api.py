@@ -8,13 +8,12 @@
 
 from __future__ import annotations
 
-import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
 from stackitup_drake.blocks import BlockLibrary
-from stackitup_drake.io import staged_output, write_json_atomic
+from stackitup_drake.io import optional_output, staged_output, write_json_atomic
 from stackitup_drake.relations import RelationGraph, graph_from_sketch
 from stackitup_drake.sketch import Sketch
 
@@ -34,24 +33,27 @@ class ParseResult:
     graph: RelationGraph
     library: BlockLibrary
     source: Path
+    warnings: list[str] = field(default_factory=list)  # the optional outputs the last write() could not write
 
     def write(self, out_dir: str | Path) -> list[Path]:
-        """Write sketch.json, detections.png, graph.json and graph.svg (or graph.dot without Graphviz)
-        into ``out_dir`` atomically: on any error nothing is left half-written."""
+        """Write sketch.json, detections.png, graph.json and graph.svg (graph.dot where Graphviz cannot
+        draw it) into ``out_dir`` atomically: on any error nothing is left half-written. A picture that
+        fails is left out and named in ``warnings``; sketch.json and graph.json are always written."""
         from stackitup_drake.viz.detections import detections_image
         from stackitup_drake.viz.images import write_png
 
         out_dir = Path(out_dir)
         image = None if self.sketch.image is None else Path(self.sketch.image)
         colors = {t.name: t.color for t in self.library}
+        warnings: list[str] = []
         with staged_output(out_dir) as stage:
             write_json_atomic(stage / "sketch.json", self.sketch.to_dict())
-            write_png(stage / "detections.png", detections_image(self.sketch, image, self.library))
             self.graph.save(stage / "graph.json")
-            if shutil.which("dot"):
+            with optional_output(stage / "detections.png", warnings):
+                write_png(stage / "detections.png", detections_image(self.sketch, image, self.library))
+            with optional_output(stage / "graph.svg", warnings):  # else graph.dot, to render elsewhere
                 self.graph.write_svg(stage / "graph.svg", colors)
-            else:  # Graphviz missing: keep the drawing's source so it can be rendered elsewhere
-                (stage / "graph.dot").write_text(self.graph.to_pydot(colors).to_string())
+            self.warnings = warnings
             names = sorted(p.name for p in stage.iterdir())
         return [out_dir / n for n in names]
 

@@ -19,11 +19,18 @@ EXIT_INTERRUPTED = 130
 CALIBRATION_EXAMPLES = 500  # validation examples per relation for the sampling temperature
 
 
+def _warn(command: str, warnings: list[str]) -> None:
+    """One stderr line per optional output that could not be written (the result itself was)."""
+    for warning in warnings:
+        print(f"stackitup {command}: warning: {warning}", file=sys.stderr, flush=True)
+
+
 def _cmd_parse(args: argparse.Namespace) -> int:
     from stackitup_drake import api
 
     result = api.parse(args.sketch, args.library)
     written = result.write(args.out)
+    _warn(args.command, result.warnings)
     counts = result.graph.counts()
     n_patterns = sum(1 for r in result.graph.relations if r.is_pattern)
     print(f"{result.source}: {len(result.sketch.boxes)} blocks, scale {result.sketch.scale_m_per_px * 1000:.3f} mm/px")
@@ -173,6 +180,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         progress=lambda msg: print(msg, file=sys.stderr, flush=True),
     )
     written = result.write(args.out, replay=not args.no_replay)
+    _warn(args.command, result.warnings)
     state = "stable" if result.sim.stable else "NOT stable"
     print(f"{len(result.structure)} blocks ({result.hidden_count} hidden): {state}, stability "
           f"{result.sim.stability:.0%} (Drake simulation); {result.run.stop_reason}; {result.seconds:.1f} s")
@@ -241,6 +249,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                               progress=say)
     result = pipeline.run()
     written = result.write(args.out, replay=not args.no_replay)
+    _warn(args.command, result.warnings)
     build = result.build
     state = "stable" if build.sim.stable else "NOT stable"
     print(f"{len(build.structure)} blocks ({build.hidden_count} hidden): {state}, stability "
@@ -464,6 +473,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _unwritable(folder: Path) -> str | None:
+    """Why the output folder ``folder`` cannot be made or written into, or None where it can."""
+    existing = folder
+    while not os.path.lexists(existing) and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        return "is a file, not a folder" if existing == folder else f"{existing} is a file, not a folder"
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return f"no permission to write in {existing}"
+    return None
+
+
+def _output_folder(args: argparse.Namespace) -> tuple[str, Path] | None:
+    """The folder this command will write into and the argument that names it, or None."""
+    if args.command == "execute":
+        return "DIR", args.dir
+    if getattr(args, "out", None) is None or getattr(args, "check", False):  # `diagrams --check` writes nothing
+        return None
+    return "--out", args.out
+
+
 _ONE_TORCH_THREAD = {"evaluate"}  # timed against the paper: one torch thread (see defaults.SAMPLING_THREADS)
 
 
@@ -480,6 +510,11 @@ def _torch_threads(args: argparse.Namespace) -> int | None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    output = _output_folder(args)
+    problem = output and _unwritable(output[1])
+    if problem:  # refused before any work, so no result is lost at the end
+        print(f"stackitup {args.command}: error: {output[0]} {output[1]}: {problem}", file=sys.stderr)
+        return EXIT_USER_ERROR
     threads = _torch_threads(args)
     if threads is not None:
         if threads < 1:

@@ -50,6 +50,26 @@ def read_json(path: str | Path, error: type[Exception]) -> Any:
         raise error(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
 
 
+def one_line(exc: BaseException) -> str:
+    """An exception as one short line: its message's first line, or its type where it has none."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    return lines[0] if lines else type(exc).__name__
+
+
+@contextmanager
+def optional_output(path: str | Path, warnings: list[str]) -> Iterator[None]:
+    """Write an output the result does not depend on (a picture, a drawing, a replay) inside this block:
+    if that fails, remove whatever it left at ``path``, add one line "NAME not written: REASON" to
+    ``warnings`` and carry on, so one broken picture never costs the structure. Required outputs are
+    written outside such a block and still fail the command."""
+    path = Path(path)
+    try:
+        yield
+    except Exception as exc:  # any failure of an optional output; Ctrl-C still stops the command
+        path.unlink(missing_ok=True)
+        warnings.append(f"{path.name} not written: {one_line(exc)}")
+
+
 @contextmanager
 def staged_output(out_dir: str | Path) -> Iterator[Path]:
     """Yield a staging folder; on success move its files into ``out_dir``, on any error leave nothing.

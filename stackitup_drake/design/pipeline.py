@@ -6,9 +6,8 @@
 
 from __future__ import annotations
 
-import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -19,7 +18,7 @@ from stackitup_drake.viz.detections import detections_image
 from stackitup_drake.viz.images import write_png
 from stackitup_drake.viz.views import beside_sketch, iso_view
 from stackitup_drake.diffusion.sampler import RelationModels
-from stackitup_drake.io import staged_output, write_bytes_atomic, write_json_atomic
+from stackitup_drake.io import optional_output, staged_output, write_json_atomic
 from stackitup_drake.relations import RelationGraph, graph_from_sketch
 from stackitup_drake.sketch import Sketch
 from stackitup_drake.stability.sim import SimResult, rest_positions, simulate
@@ -38,6 +37,7 @@ class BuildResult:
     seed: int
     hidden_supports: bool
     seconds: float
+    warnings: list[str] = field(default_factory=list)  # the optional outputs the last write() could not write
 
     @property
     def hidden_count(self) -> int:
@@ -65,28 +65,39 @@ class BuildResult:
             "simulation": {"stable": self.sim.stable, "stability": self.sim.stability, "falling": self.sim.falling},
             "order_problem": self.order_problem,
             "seconds": round(self.seconds, 2),
+            "warnings": list(self.warnings),
             "iterations": [it.to_dict() for it in self.run.iterations],
         }
 
     def write(self, out_dir: str | Path, replay: bool = True) -> list[Path]:
         """Write everything atomically into ``out_dir``: structure.json, front_view.png (the sketch beside
         the result's front view), view3d.png and view3d.html (a Meshcat replay of the standing test),
-        graph.svg (hidden blocks dashed), iterations.json, sketch.json and detections.png."""
+        graph.svg (hidden blocks dashed; graph.dot where Graphviz cannot draw it), iterations.json,
+        sketch.json and detections.png. A picture, drawing or replay that fails is left out and named in
+        ``warnings`` (and iterations.json); structure.json, sketch.json and iterations.json are always
+        written, or the whole write fails."""
         out_dir = Path(out_dir)
         colors = {t.name: t.color for t in self.library}
         image = None if self.sketch.image is None else Path(self.sketch.image)
+        warnings: list[str] = []
         with staged_output(out_dir) as stage:
             write_json_atomic(stage / "sketch.json", self.sketch.to_dict())
-            sketch_img = detections_image(self.sketch, image, self.library)
-            write_png(stage / "detections.png", sketch_img)
-            write_png(stage / "front_view.png", beside_sketch(sketch_img, self.structure, self.library))
-            write_png(stage / "view3d.png", iso_view(self.structure, self.library))
+            sketch_img = None
+            with optional_output(stage / "detections.png", warnings):
+                sketch_img = detections_image(self.sketch, image, self.library)
+                write_png(stage / "detections.png", sketch_img)
+            with optional_output(stage / "front_view.png", warnings):
+                if sketch_img is None:
+                    raise RuntimeError("no picture of the sketch (see detections.png)")
+                write_png(stage / "front_view.png", beside_sketch(sketch_img, self.structure, self.library))
+            with optional_output(stage / "view3d.png", warnings):
+                write_png(stage / "view3d.png", iso_view(self.structure, self.library))
             if replay:
-                simulate(self.structure, self.library, html=stage / "view3d.html", validate=False)
-            if shutil.which("dot"):
+                with optional_output(stage / "view3d.html", warnings):
+                    simulate(self.structure, self.library, html=stage / "view3d.html", validate=False)
+            with optional_output(stage / "graph.svg", warnings):  # else graph.dot, to render elsewhere
                 self.run.graph.write_svg(stage / "graph.svg", colors)
-            else:
-                write_bytes_atomic(stage / "graph.dot", self.run.graph.to_pydot(colors).to_string().encode())
+            self.warnings = warnings
             write_json_atomic(stage / "iterations.json", self.log())
             write_json_atomic(stage / "structure.json", self.to_json())  # last: its presence means done
             names = sorted(p.name for p in stage.iterdir())

@@ -14,6 +14,8 @@ stability patterns, the tier). JSON and a pydot drawing come with it.
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -195,8 +197,55 @@ class RelationGraph:
                 dot.add_edge(pydot.Edge(rid, name, label=role, arrowhead="none", style="dotted", constraint="false"))
         return dot
 
-    def write_svg(self, path: str | Path, colors: dict[str, str] | None = None) -> None:
-        Path(path).write_bytes(self.to_pydot(colors).create_svg())
+    def write_svg(self, path: str | Path, colors: dict[str, str] | None = None, keep_source: bool = True) -> str:
+        """Draw the graph as an SVG at ``path`` and return the layout that drew it.
+
+        Graphviz ``dot`` (2.43 at least) fails on some relation graphs ("in routesplines, illegal values
+        of prev 1 and next 1"), so each of :data:`LAYOUTS` is tried in turn. Where none works (or Graphviz
+        is missing) this raises :class:`GraphDrawingError`, after writing the drawing's source beside
+        ``path`` as NAME.dot when ``keep_source``, to be rendered elsewhere."""
+        from stackitup_drake.io import write_bytes_atomic
+
+        path = Path(path)
+        source = self.to_pydot(colors).to_string().encode("utf-8")
+        failures: dict[str, list[str]] = {}  # reason -> the layouts that failed so
+        for name, command in LAYOUTS:
+            if shutil.which(command[0]) is None:
+                failures.setdefault("not installed", []).append(name)
+                continue
+            try:
+                proc = subprocess.run(command + ["-Tsvg"], input=source, capture_output=True,
+                                      timeout=LAYOUT_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                failures.setdefault(f"no layout in {LAYOUT_TIMEOUT_S} s", []).append(name)
+                continue
+            if proc.returncode == 0 and proc.stdout.lstrip().startswith(b"<"):
+                write_bytes_atomic(path, proc.stdout)
+                return name
+            lines = proc.stderr.decode("utf-8", "replace").splitlines()
+            errors = [ln.strip().split(" Use one of")[0] for ln in lines
+                      if ln.strip().lower().startswith(("error", "format"))]
+            failures.setdefault(errors[0] if errors else f"exit status {proc.returncode}", []).append(name)
+        if keep_source:
+            write_bytes_atomic(path.with_suffix(".dot"), source)
+        kept = f"; kept its source as {path.with_suffix('.dot').name}" if keep_source else ""
+        reasons = "; ".join(f"{', '.join(names)}: {reason}" for reason, names in failures.items())
+        raise GraphDrawingError(f"Graphviz could not draw the graph ({reasons}){kept}")
+
+
+class GraphDrawingError(RuntimeError):
+    """No Graphviz layout could draw a relation graph."""
+
+
+# Tried in order by RelationGraph.write_svg: the ranked drawing, the same with straight edges (dot's
+# spline router is what fails; its polyline mode fails the same way), then force-directed layouts.
+LAYOUTS = [
+    ("dot", ["dot"]),
+    ("dot with straight edges", ["dot", "-Gsplines=line"]),
+    ("neato", ["neato", "-Goverlap=false"]),
+    ("fdp", ["fdp"]),
+]
+LAYOUT_TIMEOUT_S = 60
 
 
 def _light(color: str) -> str:
@@ -353,6 +402,7 @@ def front_view_relations(boxes_xz: np.ndarray, ids: list[int] | None = None) -> 
 __all__ = [
     "ALL_RELATIONS",
     "GraphBlock",
+    "GraphDrawingError",
     "RelationGraph",
     "RelationInstance",
     "find_relations",

@@ -78,16 +78,19 @@ class PipelineResult:
     scenario: object | None = None  # robot.scenario.Scenario the station used
     pipeline_time: float = 0.0  # s of simulated pipeline time
     seconds: float = 0.0  # wall clock
+    warnings: list[str] = field(default_factory=list)  # the optional outputs the last write() could not write
 
     def write(self, out_dir: str | Path, replay: bool = True) -> list[Path]:
         """Write what `stackitup build` writes, and with the robot what `stackitup execute` adds
-        (execution.json, plan.json, plan_trajectory.csv, replay.html), into ``out_dir`` atomically."""
-        from stackitup_drake.io import staged_output, write_bytes_atomic, write_json_atomic
+        (execution.json, plan.json, plan_trajectory.csv, replay.html), into ``out_dir`` atomically. A
+        picture or replay that fails is left out and named in ``warnings`` (BuildResult.write)."""
+        from stackitup_drake.io import optional_output, staged_output, write_bytes_atomic, write_json_atomic
         from stackitup_drake.robot.export import plan_to_dict, trajectory_csv
         from stackitup_drake.robot.scenario import load_scenario
 
         out_dir = Path(out_dir)
         written = self.build.write(out_dir, replay=replay)
+        self.warnings = list(self.build.warnings)
         if self.execution is None:
             return written
         scenario = self.scenario if self.scenario is not None else load_scenario(None)
@@ -96,7 +99,8 @@ class PipelineResult:
             write_json_atomic(stage / "plan.json", plan_to_dict(self.plan, scenario, self.timeline))
             write_bytes_atomic(stage / "plan_trajectory.csv", trajectory_csv(self.timeline).encode("utf-8"))
             if replay and self.meshcat is not None:
-                write_bytes_atomic(stage / "replay.html", self.meshcat.StaticHtml().encode("utf-8"))
+                with optional_output(stage / "replay.html", self.warnings):
+                    write_bytes_atomic(stage / "replay.html", self.meshcat.StaticHtml().encode("utf-8"))
             names = sorted(p.name for p in stage.iterdir())
         return sorted(set(written) | {out_dir / n for n in names})
 
