@@ -20,7 +20,8 @@ CALIBRATION_EXAMPLES = 500  # validation examples per relation for the sampling 
 
 
 def _warn(command: str, warnings: list[str]) -> None:
-    """One stderr line per optional output that could not be written (the result itself was)."""
+    """One stderr line per warning: what the sketch reader was unsure of, and each optional output that
+    could not be written (the result itself was)."""
     for warning in warnings:
         print(f"stackitup {command}: warning: {warning}", file=sys.stderr, flush=True)
 
@@ -30,7 +31,7 @@ def _cmd_parse(args: argparse.Namespace) -> int:
 
     result = api.parse(args.sketch, args.library)
     written = result.write(args.out)
-    _warn(args.command, result.warnings)
+    _warn(args.command, result.sketch.warnings + result.warnings)
     counts = result.graph.counts()
     n_patterns = sum(1 for r in result.graph.relations if r.is_pattern)
     print(f"{result.source}: {len(result.sketch.boxes)} blocks, scale {result.sketch.scale_m_per_px * 1000:.3f} mm/px")
@@ -180,7 +181,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         progress=lambda msg: print(msg, file=sys.stderr, flush=True),
     )
     written = result.write(args.out, replay=not args.no_replay)
-    _warn(args.command, result.warnings)
+    _warn(args.command, result.sketch.warnings + result.warnings)
     state = "stable" if result.sim.stable else "NOT stable"
     print(f"{len(result.structure)} blocks ({result.hidden_count} hidden): {state}, stability "
           f"{result.sim.stability:.0%} (Drake simulation); {result.run.stop_reason}; {result.seconds:.1f} s")
@@ -249,7 +250,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                               progress=say)
     result = pipeline.run()
     written = result.write(args.out, replay=not args.no_replay)
-    _warn(args.command, result.warnings)
+    _warn(args.command, result.build.sketch.warnings + result.warnings)
     build = result.build
     state = "stable" if build.sim.stable else "NOT stable"
     print(f"{len(build.structure)} blocks ({build.hidden_count} hidden): {state}, stability "

@@ -207,7 +207,7 @@ TRIO_BRIDGE = [["post", -0.09, 0.0, -0.06, 0.12], ["post", 0.06, 0.0, 0.09, 0.12
                ["plank", -0.09, 0.12, 0.09, 0.15], ["cube", -0.015, 0.15, 0.015, 0.18]]
 
 
-def test_drifted_outline_colour_takes_its_clearly_nearest_type_with_a_warning(tmp_path):
+def test_drifted_outline_colour_takes_its_clearly_nearest_type_with_a_warning(tmp_path, capsys):
     """Posts drawn in a cyan 26 colour units off the library's blue (and far from the other types) are read
     as posts, with a warning and a lowered confidence; the sketch is not refused."""
     drifted = TRIO.to_dict()
@@ -219,6 +219,14 @@ def test_drifted_outline_colour_takes_its_clearly_nearest_type_with_a_warning(tm
     assert len(posts) == 2 and all(b.confidence < 0.9 for b in posts)
     assert sum("off every type's colour" in w and "post" in w for w in sketch.warnings) == 2
     assert all(b.confidence > 0.9 for b in sketch.boxes if b.type != "post")
+    # `stackitup parse` says so on stderr and writes the warnings into sketch.json
+    from stackitup_drake.cli import main
+
+    (tmp_path / "trio.json").write_text(json.dumps(TRIO.to_dict()))
+    assert main(["parse", str(path), "--library", str(tmp_path / "trio.json"), "--out", str(tmp_path / "out")]) == 0
+    err = capsys.readouterr().err
+    assert err.count("stackitup parse: warning:") == 2 and "read as the nearest, post" in err
+    assert len(json.loads((tmp_path / "out" / "sketch.json").read_text())["warnings"]) == 2
 
 
 def test_colour_and_shape_together_decide_the_type():
