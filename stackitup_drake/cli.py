@@ -218,6 +218,7 @@ def _cmd_execute(args: argparse.Namespace) -> int:
 
     library = BlockLibrary.load(args.library) if args.library else None  # else the one structure.json names
     result = execute_dir(args.dir, library, args.scenario, html=not args.no_html, seed=args.seed)
+    _warn(args.command, result.warnings)
     worst = max(b["position_error_m"] for b in result.blocks)
     worst_angle = max(b["angle_error_deg"] for b in result.blocks)
     print(f"{'built' if result.success else 'FAILED to build'} {len(result.blocks)} blocks in order {result.plan.order}: "
@@ -226,7 +227,8 @@ def _cmd_execute(args: argparse.Namespace) -> int:
           f"{result.sim_time_s:.1f} sim s in {result.wall_time_s:.1f} s "
           f"({result.sim_time_s / max(result.wall_time_s, 1e-9):.2f}x real time); planning "
           f"{result.planning_time_s:.1f} s")
-    outputs = ["execution.json", "plan.json", "plan_trajectory.csv"] + ([] if args.no_html else ["replay.html"])
+    replay = [] if args.no_html or any(w.startswith("replay.html") for w in result.warnings) else ["replay.html"]
+    outputs = ["execution.json", "plan.json", "plan_trajectory.csv"] + replay
     print("wrote " + ", ".join(str(args.dir / name) for name in outputs))
     return 0 if result.success else 1
 

@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.errors import StackitupError
-from stackitup_drake.io import read_json, staged_output, write_bytes_atomic, write_json_atomic
+from stackitup_drake.io import optional_output, read_json, staged_output, write_bytes_atomic, write_json_atomic
 from stackitup_drake.robot.export import plan_to_dict, trajectory_csv
 from stackitup_drake.robot.order import BuildabilityError
 from stackitup_drake.robot.planner import Plan, Planner
@@ -59,6 +59,7 @@ class ExecutionResult:
     planning_time_per_block_s: list[float]
     collisions: list[Collision] = field(default_factory=list)
     plan: Plan | None = None
+    warnings: list[str] = field(default_factory=list)  # the optional outputs (the replay) not written
 
     def to_dict(self) -> dict:
         return {
@@ -242,5 +243,6 @@ def execute_dir(
         write_json_atomic(stage / "plan.json", plan_to_dict(plan, scenario, timeline))
         write_bytes_atomic(stage / "plan_trajectory.csv", trajectory_csv(timeline).encode("utf-8"))
         if meshcat is not None:
-            write_bytes_atomic(stage / "replay.html", meshcat.StaticHtml().encode("utf-8"))
+            with optional_output(stage / "replay.html", result.warnings):
+                write_bytes_atomic(stage / "replay.html", meshcat.StaticHtml().encode("utf-8"))
     return result
