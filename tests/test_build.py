@@ -65,10 +65,16 @@ def test_regularise_aligns_a_drawn_stack_and_closes_side_gaps():
         [-0.018, 0.033, 0.022, 0.18],  # a tall on the first, drawn a little off centre
     ])
     sizes = np.array([[0.06, 0.03], [0.06, 0.03], [0.04, 0.15]])
-    out = regularise_front_boxes(drawn, sizes, min_height=0.02)
+    snaps: list[dict] = []
+    out = regularise_front_boxes(drawn, sizes, min_height=0.02, snaps=snaps)
     assert out[1, 0] == pytest.approx(out[0, 2])  # touching
     assert (out[2, 0] + out[2, 2]) / 2 == pytest.approx((out[0, 0] + out[0, 2]) / 2)  # centred on it
     assert out[2, 1] == pytest.approx(0.03)
+    # every snap is in the log: what moved, onto what, and how far
+    made = {(r["block"], r["snap"], tuple(r["to"])): r["moved_m"] for r in snaps}
+    assert made[(2, "rests on", (0,))] == pytest.approx(-0.003)
+    assert made[(1, "touches", (0,))] == pytest.approx(-0.0015)  # the drawn 1.5 mm gap closed
+    assert made[(2, "centred on", (0,))] == pytest.approx(-0.003)
 
 
 # --- hidden supports ---------------------------------------------------------------------------------

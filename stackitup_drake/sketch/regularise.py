@@ -12,7 +12,8 @@ which edges line up, which blocks touch) and replaces the rough metric detail:
 - a block on another takes the left edge, right edge or centre of its support when the drawing lines
   them up; blocks side by side on one level that the drawing shows (almost) touching touch.
 
-Decisions are made on the drawn boxes (the drawer's intent), then applied to the true-size boxes.
+Decisions are made on the drawn boxes (the drawer's intent), then applied to the true-size boxes. Every
+snap is recorded (``snaps``: which block, what it was snapped to, and how far it moved), for the build log.
 """
 
 from __future__ import annotations
@@ -24,11 +25,14 @@ from stackitup_drake.relations.tolerances import EPS_REL
 X0, Z0, X1, Z1 = 0, 1, 2, 3
 
 
-def regularise_front_boxes(drawn: np.ndarray, sizes_xz: np.ndarray, min_height: float) -> np.ndarray:
+def regularise_front_boxes(drawn: np.ndarray, sizes_xz: np.ndarray, min_height: float,
+                           snaps: list[dict] | None = None) -> np.ndarray:
     """Front-view boxes [x0, z0, x1, z1] (metres, z up, table at z = 0) with true sizes and exact contacts.
 
     ``drawn``: (N, 4) read boxes; ``sizes_xz``: (N, 2) true [width, height] per block; ``min_height``:
-    the thinnest block type's height (contacts closer than half of it are snapped)."""
+    the thinnest block type's height (contacts closer than half of it are snapped). ``snaps``, when given,
+    receives one record per snap: {"block" (index), "snap", "to" (indices), "moved_m"}."""
+    snaps = [] if snaps is None else snaps
     drawn = np.asarray(drawn, dtype=float).reshape(-1, 4)
     sizes = np.asarray(sizes_xz, dtype=float).reshape(-1, 2)
     n = len(drawn)
@@ -54,27 +58,34 @@ def regularise_front_boxes(drawn: np.ndarray, sizes_xz: np.ndarray, min_height: 
             level = max(out[j, Z1] for j in near)
             supports[i] = [j for j in near if abs(out[j, Z1] - level) < snap]
             z0 = level
+            snaps.append(_record(i, "rests on", supports[i], z0 - drawn[i, Z0]))
         elif drawn[i, Z0] < snap:
             z0 = 0.0
+            snaps.append(_record(i, "on the table", [], z0 - drawn[i, Z0]))
         elif below:  # floating: keep the drawn gap above the highest block under it
             top = max(below, key=lambda j: out[j, Z1])
             z0 = out[top, Z1] + max(gaps[top], snap)
+            snaps.append(_record(i, "kept floating above", [top], z0 - drawn[i, Z0]))
         else:
             z0 = drawn[i, Z0]
         out[i, Z0], out[i, Z1] = z0, z0 + sizes[i, 1]
         done.append(int(i))
     # Align, then close side gaps, then align again so blocks follow supports that moved sideways.
-    _align_on_supports(drawn, out, supports)
-    _close_side_gaps(drawn, out)
-    _align_on_supports(drawn, out, supports)
+    _align_on_supports(drawn, out, supports, snaps)
+    _close_side_gaps(drawn, out, snaps)
+    _align_on_supports(drawn, out, supports, snaps)
     return out
+
+
+def _record(i: int, what: str, to: list[int], moved: float) -> dict:
+    return {"block": int(i), "snap": what, "to": [int(j) for j in to], "moved_m": round(float(moved), 5)}
 
 
 def _overlap(a0: float, a1: float, b0: float, b1: float) -> float:
     return min(a1, b1) - max(a0, b0)
 
 
-def _align_on_supports(drawn: np.ndarray, out: np.ndarray, supports: list[list[int]]) -> None:
+def _align_on_supports(drawn: np.ndarray, out: np.ndarray, supports: list[list[int]], snaps: list[dict]) -> None:
     """A block resting on others takes the edge or centre of its main support that the drawing lines up."""
     for i in np.argsort(out[:, Z0], kind="stable"):
         if not supports[i]:
@@ -97,10 +108,13 @@ def _align_on_supports(drawn: np.ndarray, out: np.ndarray, supports: list[list[i
             x0 = out[j, X1] - w
         else:
             x0 = (out[j, X0] + out[j, X1] - w) / 2
+        if abs(x0 - out[i, X0]) > 1e-12:
+            snaps.append(_record(i, f"{which} edge aligned with" if which != "centre" else "centred on", [j],
+                                 x0 - out[i, X0]))
         out[i, X0], out[i, X1] = x0, x0 + w
 
 
-def _close_side_gaps(drawn: np.ndarray, out: np.ndarray) -> None:
+def _close_side_gaps(drawn: np.ndarray, out: np.ndarray, snaps: list[dict]) -> None:
     """Neighbours on one level drawn (almost) touching are made to touch; overlaps are pushed apart."""
     order = np.argsort(out[:, X0], kind="stable")
     for a, i in enumerate(order):
@@ -113,13 +127,16 @@ def _close_side_gaps(drawn: np.ndarray, out: np.ndarray) -> None:
             gap = out[j, X0] - out[i, X1]
             if drawn_gap < tol or gap < 0:
                 w = out[j, X1] - out[j, X0]
-                out[j, X0] = out[i, X1] if drawn_gap < tol else max(out[j, X0], out[i, X1])
-                out[j, X1] = out[j, X0] + w
+                x0 = out[i, X1] if drawn_gap < tol else max(out[j, X0], out[i, X1])
+                if abs(x0 - out[j, X0]) > 1e-12:
+                    snaps.append(_record(j, "touches" if drawn_gap < tol else "pushed clear of", [i], x0 - out[j, X0]))
+                out[j, X0], out[j, X1] = x0, x0 + w
             break  # only the nearest block to the right on the same level
 
 
-def regularised_sketch_boxes(sketch, library) -> np.ndarray:
-    """The read sketch's boxes (metres) regularised with the library's true sizes."""
+def regularised_sketch_boxes(sketch, library, snaps: list[dict] | None = None) -> np.ndarray:
+    """The read sketch's boxes (metres) regularised with the library's true sizes; ``snaps`` (when given)
+    receives the snaps made, with the sketch's block ids."""
     boxes = sketch.boxes_m()
     sizes = np.array([
         [library[b.type].size[0], library[b.type].size[2]] if b.type in library
@@ -127,4 +144,9 @@ def regularised_sketch_boxes(sketch, library) -> np.ndarray:
         for b in sketch.boxes
     ]).reshape(-1, 2)
     min_height = float(min(t.size[2] for t in library)) if len(library) else float(sizes[:, 1].min(initial=0.02))
-    return regularise_front_boxes(boxes, sizes, min_height)
+    made: list[dict] = []
+    out = regularise_front_boxes(boxes, sizes, min_height, made)
+    if snaps is not None:
+        ids = [b.id for b in sketch.boxes]
+        snaps += [{**r, "block": ids[r["block"]], "to": [ids[j] for j in r["to"]]} for r in made]
+    return out
