@@ -247,6 +247,33 @@ def test_colour_and_shape_together_decide_the_type():
     assert len(fit.warnings) == 1 and "low confidence" in fit.warnings[0]
 
 
+CRATES = BlockLibrary.from_dict({"name": "big-crates", "units": "m", "types": {
+    "crate": {"size": [0.4, 0.4, 0.4], "color": "#2a9d8f", "mass": 5.0},
+    "plank": {"size": [1.6, 0.3, 0.1], "color": "#e9c46a", "mass": 4.0},
+    "post": {"size": [0.2, 0.2, 0.9], "color": "#6a040f", "mass": 3.0},
+}})
+
+
+def test_a_tilted_plank_drawn_across_the_tops_of_its_crates_is_read_whole(tmp_path):
+    """The crates' top edges run through the plank drawn a little tilted over them, cutting its interior
+    into pieces (and the plank's bottom edge cuts the crates' tops off): each colour's strokes alone close
+    each block's own outline, so all four blocks are read whole, with no piece left over."""
+    page = np.full((420, 700, 3), 245, np.uint8)
+    teal, yellow = (143, 157, 42), (106, 196, 233)  # BGR of the crate and plank colours
+    for x0 in (110, 230, 350):
+        cv2.rectangle(page, (x0, 186), (x0 + 120, 306), teal, 5, cv2.LINE_AA)
+    cv2.polylines(page, [np.array([[80, 178], [560, 166], [561, 196], [81, 208]], np.int32)], True, yellow, 5,
+                  cv2.LINE_AA)
+    cv2.imwrite(str(tmp_path / "plank.png"), page)
+    sketch = read_sketch(tmp_path / "plank.png", CRATES)
+    assert sorted(sketch.types) == ["crate", "crate", "crate", "plank"]
+    crates = sorted((b for b in sketch.boxes if b.type == "crate"), key=lambda b: b.box_px[0])
+    for b, x0 in zip(crates, (110, 230, 350)):
+        assert b.box_px[0] == pytest.approx(x0, abs=3) and b.box_px[1] == pytest.approx(186, abs=4)
+    (plank,) = (b for b in sketch.boxes if b.type == "plank")
+    assert plank.box_px[2] - plank.box_px[0] > 470
+
+
 # ----------------------------------------------------------------------------------------------- type fit
 
 

@@ -116,6 +116,18 @@ MIN_AREA_REL = 0.004
 # about 10 px in a 400 x 360 px scan; the coarser levels only matter for very sloppy corners.
 CLOSE_LEVELS = (0.0, 0.006, 0.012, 0.018, 0.024, 0.03, 0.04, 0.05)
 
+# ---- colour layers (coloured sketches): each outline colour's strokes alone, where blocks drawn over one
+# another cut each other's interiors into pieces (a tilted plank across the tops of the crates it rests on)
+LAYER_HUE_BINS = 72  # 5-degree bins of the strokes' Lab hue
+LAYER_MIN_SHARE = 0.04  # a hue peak holding this share of the chromatic stroke pixels is one outline colour
+LAYER_HUE_TOL = 22.0  # degrees: a pen's strokes (anti-aliased rims, light, JPEG) stay this close to its hue
+LAYER_MIN_CHROMA_REL = 0.5  # a layer takes stroke pixels down to half the chroma of a coloured sketch
+LAYER_MIN_PIXELS = 50  # fewer chromatic stroke-core pixels than this: no layers
+LAYER_MIN_SIDE_STROKES = 1.5  # a layer's hole narrower than this is a gap inside a stroke, not a block
+LAYER_SAME_IOU = 0.9  # two holes this alike are one outline
+LAYER_PIECE_INSIDE = 0.8  # a hole of the whole drawing lying this much inside a layer's hole ...
+LAYER_PIECE_AREA = 1.2  # ... and not larger than it is that block, or a piece cut off it by another's edge
+
 # ---- per box
 LOCAL_STROKE_PERCENTILE = 90  # an outline's width: its ridge's 90th percentile (the core, not thin ends)
 MIN_OUTLINE_PIXELS = 10  # fewer outline pixels than this: the global stroke width instead
@@ -650,6 +662,84 @@ def find_block_holes(mask: np.ndarray, sw: float, image_size: float) -> list[_Ho
     return [h for h, _ in chosen]
 
 
+def colour_layers(page: "_Page") -> list[np.ndarray]:
+    """Ink masks of each outline colour of a coloured sketch (peaks of the stroke cores' hue); none for a
+    sketch in dark ink."""
+    lab = cv2.cvtColor(np.clip(page.norm, 0.0, 1.0).astype(np.float32), cv2.COLOR_BGR2Lab)
+    chroma = np.hypot(lab[..., 1], lab[..., 2])
+    hue = np.degrees(np.arctan2(lab[..., 2], lab[..., 1]))
+    ink = page.mask > 0
+    core = ink & (cv2.distanceTransform(page.mask, cv2.DIST_L2, 3) >= max(1.0, page.ink.sw / 3))
+    chromatic = core & (chroma >= COLOURED_MIN_CHROMA)
+    if chromatic.sum() < LAYER_MIN_PIXELS or chromatic.sum() < 0.5 * core.sum():
+        return []
+    hist, _ = np.histogram(hue[chromatic], bins=LAYER_HUE_BINS, range=(-180.0, 180.0))
+    kernel = np.array([1.0, 2.0, 3.0, 2.0, 1.0]) / 9.0
+    smooth = np.convolve(np.concatenate([hist[-2:], hist, hist[:2]]), kernel, mode="valid")  # circular
+    width = 360.0 / LAYER_HUE_BINS
+    layers = []
+    for i in range(LAYER_HUE_BINS):
+        if not (smooth[i] >= smooth[i - 1] and smooth[i] > smooth[(i + 1) % LAYER_HUE_BINS]
+                and smooth[i] >= LAYER_MIN_SHARE * hist.sum()):
+            continue
+        centre = -180.0 + (i + 0.5) * width
+        near = np.abs((hue - centre + 180.0) % 360.0 - 180.0) <= LAYER_HUE_TOL
+        m = (ink & near & (chroma >= LAYER_MIN_CHROMA_REL * COLOURED_MIN_CHROMA)).astype(np.uint8)
+        # closed over a stroke width: a marker stroke's core varies in hue, which must not open holes in it
+        layers.append(cv2.morphologyEx(m, cv2.MORPH_CLOSE, _square(int(round(page.ink.sw)) | 1)))
+    return layers
+
+
+def _with_layer_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
+    """``holes`` with each block that one colour layer shows closed by its own outline: where the whole
+    drawing cut that block into pieces (another block's edge across it), the layer's hole replaces the
+    pieces. A hole of the whole drawing that some layer also shows (nearly) as it is was closed by one
+    outline, so it is a block and stays; a layer's hole that holds such blocks is the space inside a frame
+    of blocks, not a block."""
+    layers = colour_layers(page)
+    if len(layers) < 2:  # one colour: the whole drawing is that layer
+        return holes
+    sw = page.ink.sw
+    found = [h for m in layers for h in _holes_in_drawing(m, sw)
+             if min(h.interior[2] - h.interior[0], h.interior[3] - h.interior[1]) + 1 >= LAYER_MIN_SIDE_STROKES * sw]
+    if not found:
+        return holes
+    base = np.array([h.interior for h in holes]).reshape(-1, 4)
+    layer = np.array([h.interior for h in found])
+    confirmed = (iou_boxes(base, layer) >= LAYER_SAME_IOU).any(axis=1) if len(base) else np.zeros(0, bool)
+    keep = np.ones(len(holes), bool)
+    added = []
+    for h in sorted(found, key=lambda x: -x.area):
+        inside = _inside_share(base, h.interior) >= LAYER_PIECE_INSIDE
+        if len(base) and ((iou_boxes(h.interior[None], base[confirmed]) >= LAYER_SAME_IOU).any()
+                          or (inside & confirmed).any()):
+            continue  # already a block as drawn, or a frame around blocks
+        if any(iou_boxes(h.interior[None], a.interior[None])[0, 0] >= LAYER_SAME_IOU for a in added):
+            continue  # the same outline found in two layers
+        areas = np.array([x.area for x in holes])
+        keep &= ~(inside & ~confirmed & (areas < LAYER_PIECE_AREA * h.area))
+        added.append(h)
+    return [h for h, k in zip(holes, keep) if k] + added
+
+
+def iou_boxes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, M) IoU of inclusive pixel boxes [x0, y0, x1, y1]."""
+    ix = np.clip(np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]) + 1, 0, None)
+    iy = np.clip(np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]) + 1, 0, None)
+    area_a = (a[:, 2] - a[:, 0] + 1) * (a[:, 3] - a[:, 1] + 1)
+    area_b = (b[:, 2] - b[:, 0] + 1) * (b[:, 3] - b[:, 1] + 1)
+    inter = ix * iy
+    return inter / np.maximum(area_a[:, None] + area_b[None, :] - inter, 1e-9)
+
+
+def _inside_share(boxes: np.ndarray, outer: np.ndarray) -> np.ndarray:
+    """(N,) the share of each inclusive pixel box's area inside ``outer``."""
+    ix = np.clip(np.minimum(boxes[:, 2], outer[2]) - np.maximum(boxes[:, 0], outer[0]) + 1, 0, None)
+    iy = np.clip(np.minimum(boxes[:, 3], outer[3]) - np.maximum(boxes[:, 1], outer[1]) + 1, 0, None)
+    area = (boxes[:, 2] - boxes[:, 0] + 1) * (boxes[:, 3] - boxes[:, 1] + 1)
+    return ix * iy / np.maximum(area, 1e-9)
+
+
 def _holes_in_drawing(mask: np.ndarray, sw: float) -> list[_Hole]:
     """find_block_holes on the drawing's bounding box (plus room for the largest gap closing), for speed;
     closing sizes stay relative to the whole image."""
@@ -1004,7 +1094,7 @@ def detect_boxes(path: str | Path) -> RasterResult:
     """Read an image and return its block outlines (see the module docstring)."""
     path = Path(path)
     page = _prepare(path)
-    holes = _holes_in_drawing(page.mask, page.ink.sw)
+    holes = _with_layer_holes(page, _holes_in_drawing(page.mask, page.ink.sw))
     if not holes:
         raise SketchError(f"{path}: no closed block outline found (draw each block as a closed rectangle)")
     cand = _candidates(page, holes)
