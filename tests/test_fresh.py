@@ -170,3 +170,53 @@ def test_bad_extra_options_are_refused(libraries):
         render_sketch(boxes, lib, style="tablet", page_px=100)
     with pytest.raises(ValueError, match="style"):
         render_sketch(boxes, lib, style="crayon-ink")
+
+
+def _benchmark():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("generalisation", REPO / "benchmarks" / "generalisation.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _check_report(out: Path, n: int) -> dict:
+    manifest = json.loads((out / "manifest.json").read_text())
+    dev_keys = set(json.loads((REPO / "tests" / "data" / "dev" / "manifest.json").read_text())[0])
+    assert len(manifest) == n and all(dev_keys <= set(e) for e in manifest)
+    for e in manifest:
+        assert (out / e["file"]).is_file() and (out / e["library_file"]).is_file()
+        BlockLibrary.load(out / e["library_file"])
+    report = json.loads((out / "report.json").read_text())
+    assert len(report["sketches"]) == n
+    for rec in report["sketches"]:
+        assert rec["outcome"] in ("ok", "refused", "traceback")
+        assert 0 <= rec["n_matched"] <= min(rec["n_true"], rec["n_found"])
+    assert report["tracebacks"] + report["refusals"] <= n
+    assert (out / "report.md").read_text().startswith("| style |")
+    return report
+
+
+def test_benchmark_parse_only_end_to_end(tmp_path):
+    bench = _benchmark()
+    assert bench.main(["--n", "2", "--seed", "3", "--out", str(tmp_path), "--workers", "1", "--parse-only"]) == 0
+    report = _check_report(tmp_path, 2)
+    assert report["parse_only"] and report["all"]["res drawn"].strip() == "-"
+    # the same seed draws the same material
+    again = tmp_path / "again"
+    bench.main(["--n", "2", "--seed", "3", "--out", str(again), "--workers", "1", "--parse-only"])
+    assert json.loads((again / "manifest.json").read_text()) == json.loads((tmp_path / "manifest.json").read_text())
+
+
+def test_benchmark_builds_one_sketch(tmp_path):
+    bench = _benchmark()
+    args = ["--n", "1", "--seed", "4", "--out", str(tmp_path), "--workers", "1", "--sources", "floating",
+            "--styles", "tablet", "--candidates", "2", "--no-strict"]
+    assert bench.main(args) == 0
+    report = _check_report(tmp_path, 1)
+    rec = report["sketches"][0]
+    assert rec["style"] == "tablet" and rec["source"] == "floating"
+    if rec["outcome"] == "ok":
+        assert 0.0 <= rec["resemblance_drawn"] <= 1.0 and 0.0 <= rec["stability"] <= 1.0
+        assert rec["seconds_build"] > 0

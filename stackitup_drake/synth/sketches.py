@@ -46,7 +46,7 @@ _MIN_SIDE_PX = 360  # the development sketches are never smaller than this
 _REF_EXTENT = (110.0, 460.0)  # the structure's larger extent, in pixels, that the default scale aims for
 _LABELS = ("bridge", "tower", "v2", "idea", "test 3", "fig. 1", "A", "draft", "ok?", "#4", "try this", "B2")
 _ARROW_WORDS = ("glue", "heavy!", "top", "wood", "this one", "roof", "hidden?", "door", "check", "x2")
-_SLOPPY = 1.4  # the sloppy hands' size and position errors, times the caller's sloppiness
+_SLOPPY = 1.25  # the sloppy hands' size and position errors, times the caller's sloppiness
 _DISTRACTOR_PAD = 45.0  # px (times k) more margin on every side when arrows or a dimension line are drawn
 
 
@@ -126,13 +126,15 @@ class _Hand:
     retrace: float = 0.1
     retrace_px: tuple[float, float] = (0.8, 2.0)
     wobble: float = 1.0
+    max_over_rel: float | None = None  # an overshoot is at most this fraction of the stroke (None: no bound)
 
 
 _HAND = _Hand()
 _HANDS = {  # the hands of EXTRA_STYLES that differ from the default
     "tablet": _Hand(wobble=0.5, retrace=0.0),  # the app smooths the strokes
-    "sloppy": _Hand(over_below=0.55, short_below=0.85, over_px=(4.0, 16.0), short_px=(3.0, 10.0), retrace=0.45,
-                    retrace_px=(1.0, 4.0), wobble=1.6),
+    # overshoots and gaps at the corners, edges traced twice, shaky lines
+    "sloppy": _Hand(over_below=0.55, short_below=0.85, over_px=(3.0, 10.0), short_px=(2.0, 7.0), retrace=0.4,
+                    retrace_px=(1.0, 3.5), wobble=1.4, max_over_rel=0.3),
 }
 
 
@@ -456,6 +458,8 @@ def _stroke(
     over, short, near = rng.uniform(*hand.over_px, 2), -rng.uniform(*hand.short_px, 2), rng.uniform(-1.0, 1.5, 2)
     ext = np.maximum(np.select([r < hand.over_below, r < hand.short_below], [over, short], near) * k * slop,
                      -0.3 * length)
+    if hand.max_over_rel is not None:
+        ext = np.minimum(ext, hand.max_over_rel * length)
     t = np.linspace(0.0, 1.0, max(4, int(length / (4 * k)) + 2))
     along = -ext[0] + t * (length + ext.sum())
     offset = rng.normal(0.0, 0.7, 2) * k * slop  # endpoint error: the stroke's angle is a little off
