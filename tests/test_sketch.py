@@ -274,6 +274,20 @@ def test_a_tilted_plank_drawn_across_the_tops_of_its_crates_is_read_whole(tmp_pa
     assert plank.box_px[2] - plank.box_px[0] > 470
 
 
+ENCLOSURE = [["board", -0.09, 0.0, 0.09, 0.02],  # two towers on a board under a roof: a 12 x 6 cm space
+             ["cube_s", -0.09, 0.02, -0.06, 0.05], ["cube_s", -0.09, 0.05, -0.06, 0.08],
+             ["cube_s", 0.06, 0.02, 0.09, 0.05], ["cube_s", 0.06, 0.05, 0.09, 0.08],
+             ["board", -0.09, 0.08, 0.09, 0.10]]
+
+
+@pytest.mark.parametrize("style, seed", [("ink", 0), ("ink", 1), ("marker", 0), ("marker", 2), ("pencil", 0)])
+def test_the_space_walled_in_by_blocks_is_not_a_block(library, tmp_path, style, seed):
+    """Between the towers, under the roof and over the base lies a closed space the size of no block type:
+    it is walled in on all four sides by other blocks' edges, so it is judged like a strip, and dropped."""
+    _, path = _render(ENCLOSURE, library, tmp_path, f"{style}-{seed}", style=style, seed=seed)
+    assert sorted(read_sketch(path, library).types) == sorted(b[0] for b in ENCLOSURE)
+
+
 # ----------------------------------------------------------------------------------------------- type fit
 
 

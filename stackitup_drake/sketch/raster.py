@@ -1068,7 +1068,20 @@ def _select(page: _Page, c: _Candidates) -> tuple[np.ndarray, np.ndarray, np.nda
     if ground is not None and len(idx) >= 3:
         solid = idx[~strips[idx]]
         idx = np.setdiff1d(idx, solid[_ground_gaps(boxes[solid], ground, tol)])
+    strips[idx] |= _enclosed(boxes[idx], ground, tol)
     return boxes, idx, strips[idx], ground, filled
+
+
+def _enclosed(boxes: np.ndarray, ground: float | None, tol: float) -> np.ndarray:
+    """Holes whose four sides are all other boxes' sides (or the ground line): the space walled in by
+    blocks (between two towers under a roof) reads exactly like a block drawn flush with all its
+    neighbours, so, like a strip, it is a block only if it has the size of one (the reader judges)."""
+    if len(boxes) < 3:
+        return np.zeros(len(boxes), bool)
+    shared = np.array(_shared_sides(boxes, np.full(len(boxes), tol)))
+    if ground is not None:
+        shared[:, 3] |= np.abs(boxes[:, 3] - ground) <= tol
+    return shared.all(axis=1)
 
 
 def _tolerance(strokes: np.ndarray) -> float:
