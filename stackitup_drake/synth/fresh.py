@@ -74,7 +74,7 @@ def random_library(seed: int | np.random.Generator, n_types: int | None = None, 
         else:
             continue  # this kind does not fit beside the others: the library has one type fewer
         sizes.append(size)
-        names.append(f"{kind}{sum(k == kind for k in names_kinds(names)) + 1}")
+        names.append(f"{kind}{sum(n.rstrip('0123456789') == kind for n in names) + 1}")  # plank1, plank2, ...
     colours = _random_colours(len(sizes), rng)
     types = {
         nm: {"size": list(sz), "color": c, "mass": round(density * float(np.prod(sz)), 6) or 1e-6}
@@ -82,11 +82,6 @@ def random_library(seed: int | np.random.Generator, n_types: int | None = None, 
     }
     label = name or f"fresh-{rng.integers(1 << 30):08x}"
     return BlockLibrary.from_dict({"name": label, "units": "m", "types": types}, source=f"<fresh library {label}>")
-
-
-def names_kinds(names: list[str]) -> list[str]:
-    """The kinds of generated type names (their letters: 'plank2' -> 'plank')."""
-    return [n.rstrip("0123456789") for n in names]
 
 
 def _type_size(kind: str, base: float, depths, rng: np.random.Generator) -> tuple[float, float, float] | None:
