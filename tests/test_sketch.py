@@ -288,6 +288,28 @@ def test_the_space_walled_in_by_blocks_is_not_a_block(library, tmp_path, style, 
     assert sorted(read_sketch(path, library).types) == sorted(b[0] for b in ENCLOSURE)
 
 
+SMALL = BlockLibrary.from_dict({"name": "small", "units": "m", "types": {
+    "cube": {"size": [0.013, 0.013, 0.013], "color": "#dca84a", "mass": 0.01},
+    "bar": {"size": [0.178, 0.06, 0.023], "color": "#00a0e2", "mass": 0.1},
+}})
+_C = 0.013  # towers of 13 mm cubes under and on a bar
+SMALL_TOWERS = ([["cube", -0.089, k * _C, -0.089 + _C, (k + 1) * _C] for k in range(3)]
+                + [["cube", 0.089 - _C, k * _C, 0.089, (k + 1) * _C] for k in range(3)]
+                + [["bar", -0.089, 3 * _C, 0.089, 3 * _C + 0.023],
+                   ["cube", -0.089, 3 * _C + 0.023, -0.089 + _C, 4 * _C + 0.023],
+                   ["cube", 0.089 - _C, 3 * _C + 0.023, 0.089, 4 * _C + 0.023]])
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_small_cubes_drawn_with_a_thick_whiteboard_marker(tmp_path, seed):
+    """Cubes 25 px across drawn with a marker 8 px wide leave interiors two stroke widths across, the size
+    of a letter's hole: in a tower (one drawing, not a lone glyph) they are blocks, each in its own colour
+    though it stands on or under the blue bar."""
+    _, path = _render(SMALL_TOWERS, SMALL, tmp_path, f"wb{seed}", style="whiteboard", paper="whiteboard",
+                      seed=seed, px_per_m=1900)
+    assert sorted(read_sketch(path, SMALL).types) == sorted(b[0] for b in SMALL_TOWERS)
+
+
 # ----------------------------------------------------------------------------------------------- type fit
 
 

@@ -47,7 +47,7 @@ from stackitup_drake.errors import SketchError
 MAX_SIDE = 8000  # larger images are refused before decoding
 MIN_SIDE = 16  # smaller images are refused: too few pixels for a closed outline around an interior
 WORK_SIDE = 1000  # long side of the working resolution
-MAX_WORK_STROKE, WORK_STROKE, MIN_WORK_SIDE = 5.5, 4.0, 400  # thicker strokes: work at a coarser scale
+MAX_WORK_STROKE, WORK_STROKE, MIN_WORK_SIDE = 5.5, 4.0, 800  # thicker strokes: work at a coarser scale, never under 800 px (small blocks)
 
 # ---- light normalisation
 LIGHT_SIDE = 96.0  # the paper's light is estimated at this long side: it varies slowly, so this is plenty
@@ -110,6 +110,13 @@ SQUARED_OFF_REL = 0.7
 # A block interior is at least this many stroke widths on its longer side (letter holes are 1-3 across).
 MIN_LONG_STROKES = 3.0
 MIN_LONG_PX = 6.0  # ... and at least this many pixels, however thin the strokes
+# A smaller rectangular interior, down to SMALL_LONG_STROKES across, may be a small block (a cube drawn with
+# a thick whiteboard marker) when its outline is part of a drawing at least SMALL_CONTEXT_STROKES long (a
+# tower of cubes), not a lone mark: a letter's hole (#, o, B) sits in a glyph a few stroke widths across.
+# Like a strip, it is then a block only if the library has a block of its size (hatching's cells are not).
+SMALL_LONG_STROKES = 1.6
+SMALL_RECT_IOU = 0.86
+SMALL_CONTEXT_STROKES = 10.0
 # ... and at least this fraction of the largest block's area.
 MIN_AREA_REL = 0.004
 # Gap-closing sizes as fractions of the image size (sqrt of its area); 0 = no closing. 2.4 % closes gaps of
@@ -171,6 +178,7 @@ class RasterBox:
     level: int = 0  # the gap-closing level at which the outline first closed (0 = closed as drawn)
     drawn: float = 1.0  # fraction of the outline drawn (the rest was bridged by gap closing)
     strip: bool = False  # a thin strip between blocks: a gap or overlap, unless the library has such a block
+    small: bool = False  # a small hole (SMALL_LONG_STROKES): a block only if the library has one about its size
 
 
 @dataclass
@@ -500,6 +508,7 @@ class _Hole:
     bbox: tuple[int, int, int, int]  # x, y, w, h of the component
     roi: np.ndarray  # the hole (islands filled) inside bbox
     drawn: float = 1.0  # fraction of its outline that is drawn ink rather than bridged by gap closing
+    small: bool = False  # under MIN_LONG_STROKES across: a block only if the library has one its size
 
 
 def _holes(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -558,19 +567,39 @@ def _candidate_holes(mask: np.ndarray, k: int, level: int, min_long: float, sw: 
         m = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _square(k))
     lab, stats = _holes(m)
     areas = stats[:, cv2.CC_STAT_AREA]
-    ok = (areas >= 2 * min_long) & (np.maximum(stats[:, 2], stats[:, 3]) >= min_long)
+    small_long = max(MIN_LONG_PX, SMALL_LONG_STROKES * sw)
+    ok = (areas >= 2 * small_long) & (np.maximum(stats[:, 2], stats[:, 3]) >= small_long)
+    glyphs = None  # the ink's connected components, measured only when a small hole needs them
     holes = {}
     for label in np.flatnonzero(ok):
         hole = _measure(lab, stats, int(label), level)
         iw, ih = hole.interior[2] - hole.interior[0] + 1, hole.interior[3] - hole.interior[1] + 1
-        if max(iw, ih) < min_long or not _rectangular(hole, iw, ih, sw):
+        if max(iw, ih) < small_long or not _rectangular(hole, iw, ih, sw):
             continue
+        if max(iw, ih) < min_long:
+            if glyphs is None:
+                glyphs = cv2.connectedComponentsWithStats(m, connectivity=8)
+            if hole.rect_iou < SMALL_RECT_IOU or _context(glyphs, hole) < SMALL_CONTEXT_STROKES * sw:
+                continue
+            hole.small = True
         if k >= 2:
             hole.drawn = float(side_coverage(mask, hole.interior, k, sw).min())
             if hole.drawn < MIN_SIDE_DRAWN:
                 continue
         holes[int(label)] = hole
     return lab, areas, holes
+
+
+def _context(glyphs, hole: _Hole) -> float:
+    """The longer side (px) of the ink component the hole's outline belongs to (the one just left of it)."""
+    _, lab, stats, _ = glyphs
+    x0, y0, x1, y1 = hole.interior.astype(int)
+    y = (y0 + y1) // 2
+    row = lab[y, max(0, x0 - 3):x0]
+    ids = row[row > 0]
+    if not len(ids):
+        return 0.0
+    return float(max(stats[ids[-1], cv2.CC_STAT_WIDTH], stats[ids[-1], cv2.CC_STAT_HEIGHT]))
 
 
 def _rectangular(hole: _Hole, iw: float, ih: float, sw: float) -> bool:
@@ -776,14 +805,18 @@ def _box_strokes(mask: np.ndarray, dist: np.ndarray, interior: np.ndarray, sw: f
 
 def _outline_colour(norm: np.ndarray, score: np.ndarray, ring: np.ndarray, off: tuple[int, int],
                     interior: np.ndarray, sides_shared: list[bool]) -> np.ndarray:
-    """The outline's colour in Lab: per side, the median of its strongest pixels (the pigment, not the
-    anti-aliased rim); then the medoid of the sides not shared with another block or the ground line (or
+    """The outline's colour in Lab: per side, the median of its strongest pixels beside it (the pigment, not
+    the anti-aliased rim); then the medoid of the sides not shared with another block or the ground line (or
     of all sides if every side is shared), so one side drawn over by a neighbour cannot decide it."""
     X0, Y0 = off
     h, w = ring.shape
     yy, xx = np.mgrid[Y0 : Y0 + h, X0 : X0 + w]
     x0, y0, x1, y1 = interior
     side = np.argmax(np.stack([x0 - xx, xx - x1, y0 - yy, yy - y1]), axis=0)  # nearest interior edge
+    # Only beside the side itself, not past its corners, where a neighbour's stroke (the block it stands on)
+    # lies as close to a small block's side as its own.
+    along = np.stack([(yy >= y0) & (yy <= y1)] * 2 + [(xx >= x0) & (xx <= x1)] * 2)
+    side = np.where(np.take_along_axis(along, side[None], axis=0)[0], side, -1)
     sc_roi = score[Y0 : Y0 + h, X0 : X0 + w]
     px_roi = norm[Y0 : Y0 + h, X0 : X0 + w]
     colours, own = [], []
@@ -1123,7 +1156,8 @@ def detect_boxes(path: str | Path) -> RasterResult:
         return v * f + (f - 1) / 2
     result = [
         RasterBox(to_orig(boxes[i]), col, lab_to_hex(col), float(cand.strokes[i] * f), float(cand.holes[i].rect_iou),
-                  float(cand.fills[i]), cand.holes[i].level, float(cand.holes[i].drawn), bool(st))
+                  float(cand.fills[i]), cand.holes[i].level, float(cand.holes[i].drawn), bool(st),
+                  bool(cand.holes[i].small))
         for i, col, st in zip(idx, colours, strips)
     ]
     return RasterResult(

@@ -34,6 +34,9 @@ _IMAGE_MAGIC = (
 _TOO_SMALL = 0.45
 # A strip between blocks is kept as a block when its size is within this log error (~30 %) of a type's.
 _STRIP_FITS = 0.26
+# A small hole (a cube drawn with a thick marker) is measured less well, its stroke being a large part of it:
+# within this log error (a factor 1.5) of a type's size.
+_SMALL_FITS = 0.4
 # Pieces of one block fit no type one by one: each is off every type by more than twice _STRIP_FITS.
 _PIECE_MISFIT = 2 * _STRIP_FITS
 # Boxes whose bottoms are within this fraction of the median box height are one row (hand-drawn bottoms wobble).
@@ -89,18 +92,21 @@ def read_sketch_detailed(path: str | Path, library: BlockLibrary | None = None) 
 def _from_raster(r: RasterResult, path: Path, library: BlockLibrary) -> SketchReading:
     boxes = np.array([b.box_px for b in r.boxes], float)
     colours = np.array([b.color_lab for b in r.boxes], float)
-    strip = np.array([b.strip for b in r.boxes], bool)
+    small = np.array([b.small for b in r.boxes], bool)
+    strip = np.array([b.strip for b in r.boxes], bool) | small
     if strip.all():
         strip[:] = False
     keep = ~strip
     fit = _assign(boxes[keep], colours[keep], library, path)
-    # A thin strip between blocks is a gap or an overlap unless it has the size of a block type.
+    # A thin strip between blocks is a gap or an overlap, and a small hole a mark, unless it has the size of
+    # a block type.
     if strip.any():
         errors = size_errors(_wh(boxes[strip]), library, fit.scale)
         if fit.mode != "shape":  # coloured: the strip must fit the type its colour names
             d = colour_distances(colours[strip], library)
             errors = np.where(d == d.min(axis=1, keepdims=True), errors, np.inf)
-        keep[np.flatnonzero(strip)[errors.min(axis=1) <= _STRIP_FITS]] = True
+        fits = np.where(small[strip], _SMALL_FITS, _STRIP_FITS)
+        keep[np.flatnonzero(strip)[errors.min(axis=1) <= fits]] = True
         if keep.sum() > (~strip).sum():
             fit = _assign(boxes[keep], colours[keep], library, path)
     # A thin block crossed by other blocks' overshooting edges falls into pieces that fit no type.
