@@ -229,6 +229,18 @@ def test_drifted_outline_colour_takes_its_clearly_nearest_type_with_a_warning(tm
     assert len(json.loads((tmp_path / "out" / "sketch.json").read_text())["warnings"]) == 2
 
 
+def test_one_pen_of_a_colour_no_type_has_reads_the_types_from_the_shapes():
+    """A sketch drawn entirely in a blue ballpoint, with no blue type in the library: a pen, not labels."""
+    lib = BlockLibrary.from_dict({"name": "warm", "units": "m", "types": {
+        "cube": {"size": [0.03, 0.03, 0.03], "color": "#e6194b", "mass": 0.03},
+        "plank": {"size": [0.18, 0.03, 0.03], "color": "#f58231", "mass": 0.1},
+        "post": {"size": [0.03, 0.03, 0.12], "color": "#3cb44b", "mass": 0.1}}})
+    pen = hex_to_lab(["#1f3fbf"])[0] + np.random.default_rng(0).normal(0, 1.5, (3, 3))
+    fit = assign_types(np.array([[30, 30], [180, 30], [30, 120]], float), pen, lib)
+    assert fit.types == ["cube", "plank", "post"] and fit.mode == "shape"
+    assert len(fit.warnings) == 1 and "the colour of no block type" in fit.warnings[0]
+
+
 def test_colour_and_shape_together_decide_the_type():
     """Cubes drawn 1:1 in a red drifted towards the orange of a 6:1 plank are cubes (the shape decides
     between the two near colours); a box whose shape fits no type of a plausible colour keeps its colour's

@@ -274,6 +274,13 @@ def assign_types(
     labelled = np.where(neutral, (dbest <= NEUTRAL_MATCH_MAX) & lib_neutral[best], True)
     d2 = d[np.arange(n), order[:, 1]] if len(library) > 1 else np.full(n, np.inf)
     warnings = []
+    far = labelled & ~neutral & (dbest > COLOUR_DRIFT_MAX)
+    if far.all() and _one_pen(colours_lab):
+        # Every outline in one colour that no type has (a blue ballpoint): a pen, not labels.
+        fit = fit_types(sizes, library)
+        fit.warnings = [f"every block is drawn in {lab_hex(np.median(colours_lab, axis=0))}, the colour of no block "
+                        "type: types read from the blocks' shapes"]
+        return fit
     for i in np.flatnonzero(labelled & ~neutral & (dbest > COLOUR_MATCH_MAX)):
         near = library.names[best[i]]
         if dbest[i] <= COLOUR_DRIFT_MAX and d2[i] - dbest[i] >= COLOUR_CLEAR_MARGIN:
@@ -315,6 +322,11 @@ def assign_types(
         conf[i] = 1.0 - np.exp(-margin / (2 * SWITCH_MARGIN))
     mode = "colour" if labelled.all() else "mixed"
     return TypeFit(fit.types, conf, fit.scale, mode, fit.cost, labelled, warnings)
+
+
+def _one_pen(colours_lab: np.ndarray) -> bool:
+    """Whether the outlines are all one colour: each within COLOUR_MATCH_MAX of their median."""
+    return bool((ciede2000(colours_lab, np.median(colours_lab, axis=0)[None]) <= COLOUR_MATCH_MAX).all())
 
 
 def _colour_and_shape(sizes, d, dbest, labelled, known, scale, library, box_names):
