@@ -55,7 +55,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     from stackitup_drake.stability.check import check_structure
 
     library = BlockLibrary.resolve(args.library)
-    print(json.dumps(check_structure(args.structure, library, "sim" if args.sim else "lp")))
+    method = "strict" if args.strict else "sim" if args.sim else "lp"
+    print(json.dumps(check_structure(args.structure, library, method)))
     return 0
 
 
@@ -347,7 +348,10 @@ def build_parser() -> argparse.ArgumentParser:
         "library gives the masses.",
     )
     p.add_argument("structure", type=Path, help="structure JSON file")
-    p.add_argument("--sim", action="store_true", help="simulate 2 s in Drake instead of the LP (slower, final)")
+    p.add_argument("--sim", action="store_true", help="simulate 2 s in Drake instead of the LP (slower)")
+    p.add_argument("--strict", action="store_true",
+                   help="with --sim (implied): the strict check that `build` reports, 3 s at a 0.25 ms step, no "
+                   "early stop, every block within 1 cm and 5 degrees (about 10x slower than --sim)")
     p.set_defaults(func=_cmd_check)
 
     p = sub.add_parser(
@@ -418,8 +422,8 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluate", parents=[c["seed"]],
         help="the paper's table over a folder of sketches with a manifest: resemblance and stability",
         description="Build every sketch listed in SKETCH_DIR/manifest.json with StackItUp, with the ablation "
-        "without hidden supports and with the end-to-end diffusion baseline; print resemblance (to the manifest's intended boxes) and stability (Drake "
-        "simulation), mean +- std, split by whether hidden supports are needed (the manifest's note).",
+        "without hidden supports and with the end-to-end diffusion baseline; print resemblance (to the manifest's intended boxes) and stability (the strict Drake "
+        "simulation, as `check --sim --strict`), mean +- std, split by whether hidden supports are needed (the manifest's note).",
     )
     p.add_argument("sketch_dir", type=Path, help="folder with manifest.json and the sketches")
     # --library with another default than the shared option's: the library beside the sketches

@@ -251,3 +251,80 @@ def test_evaluate_prints_the_papers_table(tmp_path):
     # a folder without a manifest is a one-line error
     proc = _run("evaluate", str(tmp_path))
     assert proc.returncode == 2 and "manifest.json" in proc.stderr
+
+
+# --- the final verdict: the strict check (issue 24) --------------------------------------------------
+
+
+def _tilted_board(lib):
+    """A board on a cube_s, its centre beyond the cube's edge, tipping onto a board on the table 1 cm lower:
+    it comes to rest 5.4 degrees tilted (tests/test_stability.py's tilted_board)."""
+    centre = 0.01 / np.tan(np.radians(5.37)) - 0.075
+    return Structure([_block(0, lib, "cube_s", [-0.015, -0.015, 0.0]), _block(1, lib, "board", [0.1, -0.025, 0.0]),
+                      _block(2, lib, "board", [centre - 0.09, -0.025, 0.03])])
+
+
+def test_finish_does_not_report_stable_what_the_strict_check_sees_move():
+    """A structure the loop's (normal) simulation found standing, but whose board the strict check sees
+    turn 5.4 degrees: finish() reports the strict verdict, and iterations.json keeps both."""
+    from stackitup_drake.design.loop import GroundingRun, Iteration
+    from stackitup_drake.design.pipeline import BuildResult, finish
+    from stackitup_drake.relations.graph import graph_from_structure
+    from stackitup_drake.sketch import Sketch
+    from stackitup_drake.stability.sim import simulate
+
+    lib = BlockLibrary.default()
+    structure = _tilted_board(lib)
+    normal = simulate(structure, lib)
+    assert normal.stable and not normal.strict
+    graph = graph_from_structure(structure)
+    run = GroundingRun(structure, graph, True, [Iteration(0, structure, True, [], 1.0, "simulation")],
+                       "stable after 1 iteration(s)", normal)
+    said = []
+    final, sim, order, problem = finish(run, Sketch(None, 1.0), lib, said.append)
+    assert sim.strict and not sim.stable and sim.falling == [2]
+    assert any("strict check does not" in line for line in said)
+    result = BuildResult(Path("tilted.png"), Sketch(None, 1.0), lib, graph, run, final, sim, order, problem, 0,
+                         True, 1.0)
+    doc = result.to_json()
+    assert doc["stable"] is False and doc["stability"] == pytest.approx(2 / 3, abs=1e-4)
+    log = result.log()
+    assert log["simulation"]["check"] == "strict" and log["simulation"]["stable"] is False
+    assert [m["id"] for m in log["simulation"]["moved"]] == [2] and log["simulation"]["moved"][0]["turned_deg"] > 5
+    assert log["loop_simulation"]["check"] == "normal" and log["loop_simulation"]["stable"] is True
+    json.dumps(log)
+
+
+def test_the_loop_and_evaluate_judge_with_the_strict_settings(monkeypatch, tmp_path):
+    """judge() simulates what the LP finds standing with STRICT_SETTINGS; evaluate scores every method by
+    the strict check (re-checking a verdict that is not the strict one) and says so in its table."""
+    from types import SimpleNamespace
+
+    import stackitup_drake.design.evaluate as evaluate_module
+    import stackitup_drake.stability.sim as sim_module
+    from stackitup_drake.design.loop import judge
+    from stackitup_drake.sketch import Sketch
+    from stackitup_drake.stability.sim import DEFAULT_SETTINGS, STRICT_SETTINGS, SimResult
+
+    seen = []
+
+    def fake_simulate(structure, library=None, settings=DEFAULT_SETTINGS, **kwargs):
+        seen.append(settings)
+        n = len(structure)
+        return SimResult(False, 0.0, [b.id for b in structure.blocks], np.ones(n), np.ones(n), settings=settings)
+
+    monkeypatch.setattr(sim_module, "simulate", fake_simulate)
+    lib = BlockLibrary.default()
+    cube = Structure([_block(0, lib, "cube_l", [0.0, 0.0, 0.0])])
+    verdict = judge(cube, lib)
+    assert verdict.judge == "simulation" and seen == [STRICT_SETTINGS] and verdict.sim.strict
+
+    (tmp_path / "manifest.json").write_text(json.dumps([{"file": "a.png", "case": "a", "boxes_px": [],
+                                                         "boxes_m": [], "note": ""}]))
+    normal = SimResult(True, 1.0, [], np.zeros(1), np.zeros(1))  # another judge's verdict: stands
+    fake = SimpleNamespace(sim=normal, structure=cube, sketch=Sketch(None, 1.0), hidden_count=0, seconds=0.5)
+    monkeypatch.setattr(evaluate_module, "build_from_sketch", lambda *a, **k: fake)
+    seen.clear()
+    results = evaluate_module.evaluate(tmp_path, lib, methods={"stackitup": True})
+    assert seen == [STRICT_SETTINGS] and results[0].stability == 0.0  # the strict verdict, not the other
+    assert "strict Drake simulation" in evaluate_module.table(results)

@@ -24,7 +24,7 @@ from stackitup_drake.stability.geometry import (
     upward_closure,
 )
 from stackitup_drake.metrics import stability_score
-from stackitup_drake.stability.sim import DEFAULT_SETTINGS, SimSettings
+from stackitup_drake.stability.sim import DEFAULT_SETTINGS, STRICT_SETTINGS, SimSettings, strict_check
 from stackitup_drake.synth.generator import StructureGenerator
 
 LIB = BlockLibrary.default()
@@ -149,6 +149,36 @@ def test_sim_lintel_tips_over_its_outer_pillar() -> None:
     # The simulation's verdict on the LP case above (it also knocks the pillar over).
     structure, falling = CASES["lintel tipping over its outer pillar"]
     assert set(falling) <= set(simulate(structure, LIB).falling)
+
+
+def tilted_board(degrees: float = 5.37) -> Structure:
+    """A board on a cube_s, its centre beyond the cube's edge: it tips onto a board on the table, 1 cm
+    lower, and comes to rest on its far end, tilted by ``degrees`` (its centre moves about 2 mm)."""
+    centre = 0.01 / math.tan(math.radians(degrees)) - 0.075  # far end 0.075 m beyond the cube's edge
+    return stack(("cube_s", 0, 0), ("board", 0.19, 0), ("board", centre, 0))
+
+
+def test_strict_settings_are_stricter_in_every_respect() -> None:
+    strict, normal = STRICT_SETTINGS, DEFAULT_SETTINGS
+    assert strict.time_step <= normal.time_step / 2 and strict.duration >= 3.0
+    assert strict.move_tol <= 0.01 and strict.turn_tol <= math.radians(5.0) + 1e-12
+    assert not strict.early_stop and strict.worst_excursion  # the whole run, every block throughout
+    # the contact model is the same one
+    assert (strict.hydroelastic_modulus, strict.friction, strict.dissipation, strict.side_clearance) == (
+        normal.hydroelastic_modulus, normal.friction, normal.dissipation, normal.side_clearance)
+
+
+def test_strict_check_fails_a_tilt_the_normal_simulation_lets_stand() -> None:
+    """The board settles 5.4 degrees tilted: within the normal judge's 0.1 rad (5.7 degrees), not within the
+    strict check's 5 degrees (issue 24: an independent judge's 1 cm / 5 degrees)."""
+    structure = tilted_board()
+    normal = simulate(structure, LIB)
+    assert normal.stable and not normal.strict
+    assert math.radians(5.0) < normal.rotation[2] < 0.1 and normal.displacement[2] < 0.005
+    strict = strict_check(structure, LIB)
+    assert strict.strict and strict.settings == STRICT_SETTINGS
+    assert not strict.stable and strict.falling == [2] and strict.stability == pytest.approx(2 / 3)
+    assert strict.simulated_seconds == pytest.approx(STRICT_SETTINGS.duration)  # no early stop
 
 
 def brick_wall() -> Structure:
@@ -449,6 +479,21 @@ def test_check_structure_sim_and_score() -> None:
     result = check_structure(structure, LIB, method="sim")
     assert result["method"] == "sim" and result["stable"] is True and result["falling"] == []
     assert stability_score(structure, LIB) == 1.0
+
+
+def test_check_structure_strict(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`stackitup check --sim --strict` runs the strict check (STRICT_SETTINGS)."""
+    import stackitup_drake.stability.sim as sim_module
+
+    seen = []
+    real = sim_module.simulate
+    monkeypatch.setattr(sim_module, "simulate", lambda *a, **k: seen.append(a[2]) or real(*a, **k))
+    structure, _ = CASES["single block"]
+    result = check_structure(structure, LIB, method="strict")
+    assert result["method"] == "strict" and result["stable"] is True and seen == [STRICT_SETTINGS]
+    from stackitup_drake.cli import build_parser
+
+    assert build_parser().parse_args(["check", "s.json", "--sim", "--strict"]).strict
 
 
 def test_masses_from_library_else_density() -> None:

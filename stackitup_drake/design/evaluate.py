@@ -6,7 +6,9 @@ The manifest is a JSON list of {"file", "case", "boxes_px": [[type, x0, y0, x1, 
 [[type, x0, z0, x1, z1], ...], "note": "hidden" or ""} (see ../shared/sketches/README.md). Resemblance is
 measured against the manifest's boxes_m (the structure the person meant), matched to the detected blocks
 by overlap in pixels; a block that was not detected fails every relation it is in. Stability is the
-fraction of blocks that stay in the Drake simulation.
+fraction of blocks that stay in the strict Drake simulation (stability.sim.strict_check: 0.25 ms step, 3 s,
+no early stop, every block within 1 cm and 5 degrees throughout), for every method: a build's final verdict
+is already the strict check's; a method whose verdict is not (the end-to-end baseline) is checked again here.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from stackitup_drake.io import read_json
 from stackitup_drake.metrics import centred_front_view
 from stackitup_drake.relations import front_view_boxes, front_view_relations
 from stackitup_drake.sketch.model import iou_matrix
+from stackitup_drake.stability.sim import STRICT_SETTINGS, strict_check
 
 METHODS = {"stackitup": True, "ablation (no hidden supports)": False, E2E: None}
 MATCH_IOU = 0.5
@@ -103,9 +106,14 @@ def evaluate(folder: str | Path, library: BlockLibrary, *, seed: int = 0, out: P
             results.append(CaseResult(entry["file"], entry.get("case", ""), needed, name, 0.0, 0.0, 0,
                                       time.perf_counter() - started, str(exc)))
             continue
+        seconds = result.seconds
+        if not getattr(result.sim, "strict", False):  # the end-to-end baseline's is the normal simulation's
+            rechecked = time.perf_counter()
+            result.sim = strict_check(result.structure, library, validate=False)
+            seconds += time.perf_counter() - rechecked
         results.append(CaseResult(
             entry["file"], entry.get("case", ""), needed, name, sketch_resemblance(entry, result),
-            float(result.sim.stability), result.hidden_count, result.seconds,
+            float(result.sim.stability), result.hidden_count, seconds,
         ))
         if out is not None:
             tag = {True: "stackitup", False: "ablation", None: "e2e"}[hidden]
@@ -128,5 +136,8 @@ def table(results: list[CaseResult]) -> str:
         lines.append(f"{method:34s} {cells[0]:>14s}{cells[1]:>14s} {cells[2]:>14s}{cells[3]:>14s}")
     counts = {n: sum(1 for r in results if r.hidden_needed == n) // max(1, len({r.method for r in results}))
               for n in (False, True)}
-    lines.append(f"({counts[False]} sketches without, {counts[True]} with hidden supports needed)")
+    lines.append(f"({counts[False]} sketches without, {counts[True]} with hidden supports needed; stability: "
+                 f"fraction of blocks that stay in the strict Drake simulation, {STRICT_SETTINGS.time_step * 1e3:g} ms "
+                 f"step, {STRICT_SETTINGS.duration:g} s, within {STRICT_SETTINGS.move_tol * 100:g} cm and "
+                 f"{np.degrees(STRICT_SETTINGS.turn_tol):.0f} degrees)")
     return "\n".join(lines)

@@ -1,8 +1,10 @@
 """Iterative forward-backward grounding (paper, section 4.2): ground G_t, judge it, add hidden supports
 where it falls, ground G_{t+1}, until the structure stands or the iterations run out.
 
-Judging: the fast judge first; a structure it finds standing is simulated in Drake (the final word), and
-the blocks the simulation sees fall are the ones to repair.
+Judging: the fast judge first; a structure it finds standing is simulated in Drake with the strict final
+settings (:func:`~stackitup_drake.stability.sim.strict_check`: 0.25 ms, 3 s, no early stop, 1 cm and 5
+degrees), and the blocks that simulation sees move are the ones to repair: what the loop finds standing is
+what `build` reports, with no second, stricter verdict to fail afterwards.
 Forward: compose the relation models over G_t and refine (:func:`ground_graph`) *faithfully*: the centre
 of mass of an overhanging block is only weakly pulled over its supports, so the visible blocks keep the
 sketch's relations and layout instead of sliding into a stable but different arrangement.
@@ -31,7 +33,7 @@ from stackitup_drake.grounding.ground import GroundingResult, ground_graph, rela
 from stackitup_drake.relations import TABLE, RelationGraph
 from stackitup_drake.relations.graph import GraphBlock, graph_from_structure
 from stackitup_drake.stability.lp import lp_stability
-from stackitup_drake.stability.sim import SimResult, simulate
+from stackitup_drake.stability.sim import SimResult, strict_check
 
 FAITHFUL_INIT_LEVEL = 150  # the first grounding starts from the sketch's layout noised to this level
 REGROUND_LEVEL = 50  # the next grounding starts from the repaired layout noised to this diffusion level
@@ -114,12 +116,17 @@ def ground_request(request: GroundingRequest, library: BlockLibrary, models: Rel
 
 
 def judge(structure: Structure, library: BlockLibrary) -> Verdict:
-    """The fast judge first; what it finds standing is checked in the Drake simulation (the final word)."""
+    """The fast judge first; what it finds standing is checked in the Drake simulation with the strict final
+    settings (strict_check), so that the hidden-support search repairs what the final verdict sees move.
+
+    The strict check runs the full 3 s (no early stop) and costs about as much as the loop's former 0.5 ms
+    simulation plus a strict check of the result in finish() (docs/benchmarks.md, "The strict final check"):
+    the loop simulates only what the LP finds standing, mostly once per build."""
     start = time.perf_counter()
     fast = lp_stability(structure, library, validate=False)
     if not fast.stable:
         return Verdict(False, list(fast.falling), "fast", None, time.perf_counter() - start)
-    sim = simulate(structure, library, validate=False)
+    sim = strict_check(structure, library, validate=False)
     return Verdict(sim.stable, list(sim.falling), "simulation", sim, time.perf_counter() - start)
 
 

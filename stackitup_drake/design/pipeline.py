@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.defaults import CANDIDATES, MAX_ITERATIONS, SEED
 from stackitup_drake.design.loop import GroundingRun, Iteration, ground_iteratively
@@ -21,7 +23,7 @@ from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.io import optional_output, staged_output, write_json_atomic
 from stackitup_drake.relations import RelationGraph, graph_from_sketch
 from stackitup_drake.sketch import Sketch
-from stackitup_drake.stability.sim import SimResult, rest_positions, simulate
+from stackitup_drake.stability.sim import SimResult, rest_positions, simulate, strict_check
 
 @dataclass
 class BuildResult:
@@ -31,7 +33,7 @@ class BuildResult:
     graph0: RelationGraph
     run: GroundingRun
     structure: Structure  # the final structure, blocks resting exactly on their supports
-    sim: SimResult  # the simulation judge's verdict (the final word)
+    sim: SimResult  # the final verdict: the strict check's (stability.sim.strict_check; see finish)
     order: list[int] | None  # the robot's assembly order (robot/order.py); None where it has none
     order_problem: str | None  # why there is no order
     seed: int
@@ -62,7 +64,11 @@ class BuildResult:
             "hidden_supports": self.hidden_supports,
             "stop_reason": self.run.stop_reason,
             "fast_judge_stable": self.run.stable,
-            "simulation": {"stable": self.sim.stable, "stability": self.sim.stability, "falling": self.sim.falling},
+            # the final verdict (structure.json's), by the strict check; the loop's own simulation where it
+            # was another one (see finish)
+            "simulation": sim_verdict(self.sim),
+            **({"loop_simulation": sim_verdict(self.run.sim)}
+               if self.run.sim is not None and self.run.sim is not self.sim else {}),
             "order_problem": self.order_problem,
             "seconds": round(self.seconds, 2),
             "warnings": list(self.warnings),
@@ -123,22 +129,41 @@ def describe_iteration(step: Iteration) -> str:
             + (f"; adding {added}" if added else "") + f" ({step.seconds:.1f} s)")
 
 
+def sim_verdict(sim: SimResult) -> dict:
+    """A simulation verdict for iterations.json: which check, the verdict, how far each moved block went."""
+    moved = np.flatnonzero((sim.displacement >= sim.settings.move_tol) | (sim.rotation >= sim.settings.turn_tol))
+    return {
+        "check": "strict" if sim.strict else "normal", "time_step": sim.settings.time_step,
+        "duration": sim.settings.duration, "early_stop": sim.settings.early_stop,
+        "simulated_seconds": round(float(sim.simulated_seconds), 3),
+        "stable": bool(sim.stable), "stability": float(sim.stability), "falling": list(sim.falling),
+        "moved": [{"id": int(b), "moved_mm": round(float(sim.displacement[k]) * 1000, 2),
+                   "turned_deg": round(float(np.degrees(sim.rotation[k])), 2)} for b, k in zip(sim.falling, moved)],
+    }
+
+
 def finish(run: GroundingRun, sketch: Sketch, library: BlockLibrary,
            say: Callable[[str], None]) -> tuple[Structure, SimResult, list[int] | None, str | None]:
     """The grounded structure with the sketch's boxes on its visible blocks, settled onto its supports,
-    its simulation verdict (the loop's when it ran one), and the robot's assembly order (or why it has
-    none)."""
+    its final verdict, and the robot's assembly order (or why it has none).
+
+    The final verdict is always the strict check's (stability.sim.strict_check): the loop's simulation
+    verdict where the loop ran the strict check on this structure, else a strict check run here. A
+    structure that another simulation found standing but the strict check does not is NOT stable
+    (iterations.json keeps both verdicts)."""
     boxes = {b.id: b.box_px for b in sketch.boxes}
     structure = settled(Structure([
         Block(b.id, b.type, b.size, b.position, b.hidden, None if b.hidden else boxes.get(b.id))
         for b in run.structure.blocks
     ]))
     sim = run.sim
-    if sim is None:
-        say("simulating the result in Drake ...")
-        sim = simulate(structure, library, validate=False)
+    if sim is None or not sim.strict:
+        say("checking the result in the strict Drake simulation (0.25 ms step, 3 s) ...")
+        sim = strict_check(structure, library, validate=False)
+        if run.sim is not None and run.sim.stable and not sim.stable:
+            say(f"the loop's simulation found it standing, the strict check does not: blocks {sim.falling} move")
     order, problem = robot_order(structure, library)
-    say(f"{'stable' if sim.stable else 'NOT stable'} in simulation: {sim.stability:.0%} of "
+    say(f"{'stable' if sim.stable else 'NOT stable'} in the strict simulation: {sim.stability:.0%} of "
         f"{len(structure)} blocks stay ({sum(b.hidden for b in structure.blocks)} hidden)")
     if problem:
         say(f"no assembly order for the robot: {problem}")

@@ -8,15 +8,17 @@ from typing import Any
 
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.stability.lp import lp_stability
-from stackitup_drake.stability.sim import simulate
+from stackitup_drake.stability.sim import simulate, strict_check
 
-METHODS = ("lp", "sim")
+METHODS = ("lp", "sim", "strict")
 
 
 def check_structure(
     structure: Structure | str | Path, library: BlockLibrary | None = None, method: str = "lp"
 ) -> dict[str, Any]:
-    """Judge a structure (or a structure file) with the LP ("lp") or the Drake simulation ("sim").
+    """Judge a structure (or a structure file) with the LP ("lp"), the Drake simulation ("sim") or the
+    strict final check that `build` reports ("strict": stability.sim.strict_check, 0.25 ms step, 3 s, no
+    early stop, every block within 1 cm and 5 degrees throughout; about 10x the time of "sim").
 
     Returns {"stable", "stability", "falling", "method", "seconds"}: ``stability`` is the fraction of
     blocks that stay in place, ``falling`` their complement's ids, ``seconds`` the wall time taken.
@@ -28,7 +30,8 @@ def check_structure(
     start = time.perf_counter()
     if not isinstance(structure, Structure):
         structure = Structure.load(structure, library=library)
-    result = lp_stability(structure, library) if method == "lp" else simulate(structure, library)
+    judges = {"lp": lp_stability, "sim": simulate, "strict": strict_check}
+    result = judges[method](structure, library)
     return {
         "stable": bool(result.stable),
         "stability": float(result.stability),

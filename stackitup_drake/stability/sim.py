@@ -1,6 +1,8 @@
 """The simulation judge, the final word on stability: the blocks stand under gravity in a Drake
 MultibodyPlant for ``duration`` seconds (or until every block has been at rest for 0.3 s), and a block
 stays in place if its centre moved less than 1 cm and it turned less than 0.1 rad (5.7 degrees).
+:func:`strict_check` (STRICT_SETTINGS) is the stricter final verdict that `build` reports: half the step,
+3 s without the early stop, every block within 1 cm and 5 degrees throughout.
 
 Contact, as measured (docs/stability_lp.md, docs/benchmarks.md, benchmarks/judge_agreement.py):
 box-box point contact collapses stacks, so blocks are compliant-hydroelastic boxes on a rigid-hydroelastic
@@ -83,9 +85,24 @@ class SimSettings:
     settle_turn: float = 5e-3  # rad
     check_interval: float = 0.05  # s
     density: float = DEFAULT_DENSITY  # kg/m^3 for blocks whose type is not in the library
+    # Judge each block by its farthest excursion from its starting pose over the run (sampled every
+    # check_interval), not only by where it ends: a block must *stay* within move_tol and turn_tol.
+    worst_excursion: bool = False
 
 
 DEFAULT_SETTINGS = SimSettings()
+
+# The final verdict's settings (strict_check): what `build` reports as stable must also stand in an
+# independent judge's simulation (1 cm and 5 degrees over 2-3 s at 0.5 ms), so this one is stricter than that:
+# half its step, 3 s, every block within 1 cm and 5 degrees of its starting pose throughout, and no early stop: a block near its knife edge leaves its unstable rest slowly
+# (exponentially), so "at rest for 0.3 s" is no proof that it will not tip later; only the full run is.
+STRICT_SETTINGS = SimSettings(
+    time_step=2.5e-4,
+    duration=3.0,
+    turn_tol=float(np.radians(5.0)),
+    early_stop=False,
+    worst_excursion=True,
+)
 _RETRIES = 2  # a simulation that blows up runs again with half the step, at most this often
 
 
@@ -100,6 +117,13 @@ class SimResult:
     rotation: np.ndarray = field(repr=False)  # radians
     cpu_seconds: float = 0.0
     simulated_seconds: float = 0.0  # settings.duration, or less where the blocks came to rest earlier
+    # The settings asked for (a run that blew up was retried at a smaller step): whose verdict this is.
+    settings: SimSettings = field(default=DEFAULT_SETTINGS, repr=False)
+
+    @property
+    def strict(self) -> bool:
+        """Whether this is the strict final verdict (STRICT_SETTINGS, see strict_check)."""
+        return self.settings == STRICT_SETTINGS
 
 
 @dataclass
@@ -217,7 +241,8 @@ def simulate(
     if validate:
         validate_structure(structure)
     if not structure.blocks:
-        return SimResult(True, 1.0, [], np.zeros(0), np.zeros(0), 0.0)
+        return SimResult(True, 1.0, [], np.zeros(0), np.zeros(0), 0.0, settings=settings)
+    asked = settings
     for retry in range(_RETRIES + 1):
         meshcat = Meshcat() if html is not None else None
         scene = build_scene(structure, library, settings, meshcat)
@@ -225,7 +250,7 @@ def simulate(
         if meshcat is not None:
             meshcat.StartRecording(set_visualizations_while_recording=False)
         try:
-            position, orientation = _settle(simulator, scene, settings)
+            position, orientation, worst = _settle(simulator, scene, settings)
             break
         except RuntimeError as exc:
             # Rarely, a contact solve blows up ("SceneGraph encountered a non-finite value"); a smaller step
@@ -240,6 +265,8 @@ def simulate(
     start_positions = rest_positions(structure)
     displacement = np.linalg.norm(position - start_positions, axis=1)
     rotation = _angles(np.broadcast_to(np.eye(3), orientation.shape), orientation)
+    if settings.worst_excursion:
+        displacement, rotation = np.maximum(displacement, worst[0]), np.maximum(rotation, worst[1])
     moved = (displacement >= settings.move_tol) | (rotation >= settings.turn_tol)
     return SimResult(
         stable=not moved.any(),
@@ -249,34 +276,56 @@ def simulate(
         rotation=rotation,
         cpu_seconds=time.process_time() - start,
         simulated_seconds=simulator.get_context().get_time(),
+        settings=asked,
     )
 
 
-def _settle(simulator: Simulator, scene: BlockScene, settings: SimSettings) -> tuple[np.ndarray, np.ndarray]:
+def strict_check(
+    structure: Structure, library: BlockLibrary | None = None, *, validate: bool = True
+) -> SimResult:
+    """The final verdict: ``simulate`` with STRICT_SETTINGS (0.25 ms step, 3 s, no early stop, every block
+    within 1 cm and 5 degrees of its starting pose throughout the run). `build` reports this verdict in
+    structure.json, `stackitup evaluate` scores stability with it, and `stackitup check --sim --strict`
+    runs it on any structure file."""
+    return simulate(structure, library, STRICT_SETTINGS, validate=validate)
+
+
+def _settle(
+    simulator: Simulator, scene: BlockScene, settings: SimSettings
+) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """Advance to ``settings.duration``, or stop once the blocks are at rest (see SimSettings.early_stop);
-    the blocks' final positions (N, 3) and rotation matrices (N, 3, 3)."""
+    the blocks' final positions (N, 3) and rotation matrices (N, 3, 3), and each block's farthest distance
+    and angle from its starting pose at the checks (every check_interval; zeros unless
+    settings.worst_excursion)."""
     context = scene.plant.GetMyContextFromRoot(simulator.get_context())
 
     def poses() -> tuple[np.ndarray, np.ndarray]:
         X = [scene.plant.EvalBodyPoseInWorld(context, body) for body in scene.bodies]
         return np.array([x.translation() for x in X]), np.array([x.rotation().matrix() for x in X])
 
-    if not settings.early_stop:
+    start_position, start_rotation = poses()
+    far, turned_most = np.zeros(len(scene.bodies)), np.zeros(len(scene.bodies))
+    if not settings.early_stop and not settings.worst_excursion:
         simulator.AdvanceTo(settings.duration)
-        return poses()
+        return *poses(), (far, turned_most)
     history: list[tuple[float, np.ndarray, np.ndarray]] = []  # poses over the last settle_window seconds
     checks = int(np.ceil(settings.duration / settings.check_interval - 1e-9))
     for k in range(1, checks + 1):
         t = min(settings.duration, k * settings.check_interval)
         simulator.AdvanceTo(t)
         position, rotation = poses()
+        if settings.worst_excursion:
+            far = np.maximum(far, np.linalg.norm(position - start_position, axis=1))
+            turned_most = np.maximum(turned_most, _angles(start_rotation, rotation))
+        if not settings.early_stop:
+            continue
         history = [h for h in history if h[0] >= t - settings.settle_window - 1e-9] + [(t, position, rotation)]
         if t >= settings.settle_after and history[0][0] <= t - settings.settle_window + 1e-9:
             moved = max(np.linalg.norm(p - position, axis=1).max() for _, p, _ in history)
             turned = max(_angles(r, rotation).max() for _, _, r in history)
             if moved < settings.settle_move and turned < settings.settle_turn:
                 break
-    return position, rotation
+    return position, rotation, (far, turned_most)
 
 
 def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
