@@ -197,6 +197,7 @@ def test_build_adds_hidden_support_for_a_sketch_that_cannot_stand(tmp_path, dev_
         assert (out / name).stat().st_size > 0, name
     log = json.loads((out / "iterations.json").read_text())
     assert log["iterations"][0]["stable"] is False and log["iterations"][0]["added"]
+    assert log["sketch_warnings"] == [] and {"block", "snap", "to", "moved_m"} <= set(log["snaps"][0])
     # the ablation keeps to the sketch's blocks
     ablation = tmp_path / "ablation"
     proc = _run("build", str(DEV / entry["file"]), "--library", str(SKETCHES / "library.json"), "--out",

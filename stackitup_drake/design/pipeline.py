@@ -57,6 +57,14 @@ class BuildResult:
             "graph": self.run.graph.to_dict(),
         }
 
+    def snaps(self) -> list[dict]:
+        """What the regularisation of the sketch's boxes snapped (sketch/regularise.py), for the log."""
+        from stackitup_drake.sketch.regularise import regularised_sketch_boxes
+
+        made: list[dict] = []
+        regularised_sketch_boxes(self.sketch, self.library, made)
+        return made
+
     def log(self) -> dict:
         return {
             "sketch": str(self.source),
@@ -70,6 +78,8 @@ class BuildResult:
             **({"loop_simulation": sim_verdict(self.run.sim)}
                if self.run.sim is not None and self.run.sim is not self.sim else {}),
             "order_problem": self.order_problem,
+            "sketch_warnings": list(self.sketch.warnings),
+            "snaps": self.snaps(),
             "seconds": round(self.seconds, 2),
             "warnings": list(self.warnings),
             "iterations": [it.to_dict() for it in self.run.iterations],

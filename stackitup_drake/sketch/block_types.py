@@ -274,8 +274,8 @@ def assign_types(
     labelled = np.where(neutral, (dbest <= NEUTRAL_MATCH_MAX) & lib_neutral[best], True)
     d2 = d[np.arange(n), order[:, 1]] if len(library) > 1 else np.full(n, np.inf)
     warnings = []
-    far = labelled & ~neutral & (dbest > COLOUR_DRIFT_MAX)
-    if far.all() and _one_pen(colours_lab):
+    unmatched = labelled & ~neutral & (dbest > COLOUR_MATCH_MAX)
+    if unmatched.all() and _one_pen(colours_lab):
         # Every outline in one colour that no type has (a blue ballpoint): a pen, not labels.
         fit = fit_types(sizes, library)
         fit.warnings = [f"every block is drawn in {lab_hex(np.median(colours_lab, axis=0))}, the colour of no block "
