@@ -275,8 +275,9 @@ def assign_types(
     d2 = d[np.arange(n), order[:, 1]] if len(library) > 1 else np.full(n, np.inf)
     warnings = []
     unmatched = labelled & ~neutral & (dbest > COLOUR_MATCH_MAX)
-    if unmatched.all() and _one_pen(colours_lab):
-        # Every outline in one colour that no type has (a blue ballpoint): a pen, not labels.
+    if n >= 2 and unmatched.all() and _one_pen(colours_lab):
+        # Every outline in one colour that no type has (a blue ballpoint): a pen, not labels. (A lone box in
+        # such a colour may as well be a mislabelled one: refused below.)
         fit = fit_types(sizes, library)
         fit.warnings = [f"every block is drawn in {lab_hex(np.median(colours_lab, axis=0))}, the colour of no block "
                         "type: types read from the blocks' shapes"]
