@@ -322,6 +322,26 @@ def test_small_cubes_drawn_with_a_thick_whiteboard_marker(tmp_path, seed):
     assert sorted(read_sketch(path, SMALL).types) == sorted(b[0] for b in SMALL_TOWERS)
 
 
+@pytest.mark.parametrize("library_seed, seed, rotation, page, n_blocks, label", [
+    (37, 349336916, -1.018, 1633, 7, True),  # the fresh benchmark's grid sketches 214 and 119 of seed 2
+    (44, 1519009077, -1.391, 1820, 5, False),
+])
+def test_grid_papers_major_lines_are_not_block_outlines(tmp_path, library_seed, seed, rotation, page, n_blocks, label):
+    """On grid paper every fifth line is stronger: the first pass removes the fine lines and leaves those,
+    which then tile the page with block-sized cells (20 and 28 extra boxes). A second pass over what is left
+    takes them by their colour; the drawing stays."""
+    from stackitup_drake.synth.fresh import fresh_structure, random_library
+    from stackitup_drake.synth.sketches import render_sketch, save_sketch
+
+    lib = random_library(np.random.default_rng([2, 1, library_seed]), name="fresh")
+    fresh = fresh_structure(lib, seed, "generator", n_blocks=n_blocks)
+    r = render_sketch(fresh.boxes_m, lib, style="pencil", seed=seed, paper="grid", rotation_deg=rotation,
+                      label=label, arrows=not label, dimensions=True, page_px=page)
+    save_sketch(r, tmp_path / "grid.jpg")
+    found = read_sketch(tmp_path / "grid.jpg", lib)
+    assert len(r.boxes_px) - 2 <= len(found.boxes) <= len(r.boxes_px)
+
+
 # ----------------------------------------------------------------------------------------------- type fit
 
 

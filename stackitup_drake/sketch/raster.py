@@ -32,7 +32,7 @@ integers). For a straight page that is simply the image's own frame.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -428,13 +428,15 @@ def _rotation(angle_deg: float, centre: tuple[float, float]) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------- ruled lines
 
 
-def remove_ruled_lines(ink: Ink, norm: np.ndarray) -> tuple[np.ndarray, int]:
+def remove_ruled_lines(ink: Ink, norm: np.ndarray, by_colour: bool = False) -> tuple[np.ndarray, int]:
     """Erase lined-paper rules from the ink mask; returns (mask, number of rules removed).
 
     A rule is a thin line present along most of a row (the row's median top-hat is ink), reaching into both
     margins, and either one of a family of >= 3 evenly spaced such lines or a lone vertical one (a margin
     rule) fainter than the drawing. Only the rule's own ink goes: a pixel on it survives when it is clearly stronger or of
     another colour (a block edge drawn along it, a stroke crossing it). Vertical rules likewise.
+    ``by_colour``: a rule's pixels go by their colour alone (within twice the usual tolerance), whatever their
+    strength: grid paper's major lines, whose strength varies along them.
     """
     removed = 0
     out = ink.mask.copy()
@@ -487,8 +489,11 @@ def remove_ruled_lines(ink: Ink, norm: np.ndarray) -> tuple[np.ndarray, int]:
         rule_col = np.median(np.array(colours), axis=0)
         for rows in spans:
             d = np.abs(col[rows] - rule_col).max(axis=2)
-            same = ((t[rows] <= rule_level + max(RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL * rule_level))
-                    & (d <= RULE_COLOUR_TOL))
+            if by_colour:
+                same = d <= 2 * RULE_COLOUR_TOL
+            else:
+                same = ((t[rows] <= rule_level + max(RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL * rule_level))
+                        & (d <= RULE_COLOUR_TOL))
             m[rows][same & (m[rows] > 0)] = 0
             removed += 1
         out = m if axis == 0 else np.ascontiguousarray(m.T)
@@ -1044,7 +1049,10 @@ def _prepare(path: Path) -> _Page:
         ink = ink_mask(score)
     except SketchError as exc:
         raise SketchError(f"{path}: {exc}") from None
-    mask, _ = remove_ruled_lines(ink, norm)
+    mask, removed = remove_ruled_lines(ink, norm)
+    if removed:  # grid paper: the stronger major lines (every fifth) are a family of their own among the ink the
+        # first pass left (its rules' rows no longer read as lines), told from the drawing by their colour
+        mask, _ = remove_ruled_lines(replace(ink, mask=mask, top=ink.top * mask), norm, by_colour=True)
     if not mask.any():
         raise SketchError(f"{path}: empty page: no drawing found")
     return _Page(norm, score, ink, mask, f, (W, H), float(angle))
