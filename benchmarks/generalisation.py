@@ -141,15 +141,9 @@ def make_sketch(job: dict, library: BlockLibrary, out: Path) -> dict:
 
 
 def _match(truth: np.ndarray, found: np.ndarray) -> list[tuple[int, int]]:
-    from scipy.optimize import linear_sum_assignment
+    from stackitup_drake.sketch.model import match_boxes
 
-    from stackitup_drake.sketch.model import iou_matrix
-
-    if len(truth) == 0 or len(found) == 0:
-        return []
-    iou = iou_matrix(truth, found)
-    rows, cols = linear_sum_assignment(-iou)
-    return [(int(r), int(c)) for r, c in zip(rows, cols) if iou[r, c] >= IOU_MATCH]
+    return [(t, f) for t, f, _ in match_boxes(truth, found, IOU_MATCH)]
 
 
 def _front_view(boxes_px: np.ndarray) -> np.ndarray:

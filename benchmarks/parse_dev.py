@@ -25,14 +25,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from stackitup_drake.blocks import BlockLibrary  # noqa: E402 (after the sys.path entry)
 from stackitup_drake.errors import SketchError  # noqa: E402
-from stackitup_drake.sketch.model import iou_matrix  # noqa: E402
+from stackitup_drake.sketch.model import match_boxes  # noqa: E402
 from stackitup_drake.sketch.reader import read_sketch_detailed  # noqa: E402
 
 IOU_MATCH = 0.5
@@ -41,11 +40,7 @@ TARGETS = {"recall": 0.98, "precision": 0.98, "type_labelled": 0.98, "type_ink":
 
 def match(truth: np.ndarray, found: np.ndarray) -> list[tuple[int, int]]:
     """One-to-one matching maximising total IoU, keeping pairs with IoU >= IOU_MATCH."""
-    if len(truth) == 0 or len(found) == 0:
-        return []
-    iou = iou_matrix(truth, found)
-    rows, cols = linear_sum_assignment(-iou)
-    return [(int(r), int(c)) for r, c in zip(rows, cols) if iou[r, c] >= IOU_MATCH]
+    return [(t, f) for t, f, _ in match_boxes(truth, found, IOU_MATCH)]
 
 
 @dataclass

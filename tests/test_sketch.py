@@ -9,12 +9,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from scipy.optimize import linear_sum_assignment
 
 from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.errors import SketchError
 from stackitup_drake.sketch.block_types import assign_types, ciede2000, fit_types, hex_to_lab
-from stackitup_drake.sketch.model import Sketch, iou_matrix
+from stackitup_drake.sketch.model import Sketch, match_boxes
 from stackitup_drake.sketch.reader import read_sketch, read_sketch_detailed
 from stackitup_drake.viz.detections import detections_image
 from stackitup_drake.viz.images import write_png
@@ -56,9 +55,7 @@ def workshop() -> BlockLibrary:
 
 def _match(truth: list[list], sketch: Sketch, min_iou: float = 0.5) -> list[tuple[int, int, float]]:
     """One-to-one (true index, found index, IoU) pairs at IoU >= min_iou."""
-    iou = iou_matrix(np.array([t[1:] for t in truth], float), sketch.boxes_px())
-    rows, cols = linear_sum_assignment(-iou)
-    return [(r, c, iou[r, c]) for r, c in zip(rows, cols) if iou[r, c] >= min_iou]
+    return match_boxes(np.array([t[1:] for t in truth], float), sketch.boxes_px(), min_iou)
 
 
 # ----------------------------------------------------------------------------------------------- dev sketches

@@ -372,7 +372,7 @@ def settle(sizes: np.ndarray, positions: np.ndarray, mode: str = "drop") -> np.n
     lo, hi = pos - sizes / 2, pos + sizes / 2
     placed: list[int] = []
     for i in np.argsort(lo[:, 2], kind="stable"):
-        under = [j for j in placed if footprint_overlaps(lo[j:j + 1], hi[j:j + 1], lo[i], hi[i])[0]]
+        under = [placed[k] for k in np.flatnonzero(footprint_overlaps(lo[placed], hi[placed], lo[i], hi[i]))]
         if mode == "drop":
             bottom = max([0.0] + [hi[j, 2] for j in under])
         else:

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
 from stackitup_drake.blocks import BlockLibrary, Structure
@@ -29,7 +28,7 @@ from stackitup_drake.errors import SketchError, StackitupError
 from stackitup_drake.io import read_json
 from stackitup_drake.metrics import centred_front_view
 from stackitup_drake.relations import front_view_boxes, front_view_relations
-from stackitup_drake.sketch.model import iou_matrix
+from stackitup_drake.sketch.model import match_boxes
 from stackitup_drake.stability.sim import STRICT_SETTINGS, strict_check
 
 METHODS = {"stackitup": True, "ablation (no hidden supports)": False, E2E: None}
@@ -68,12 +67,7 @@ def sketch_resemblance(entry: dict, result: BuildResult) -> float:
     if not want:
         return 1.0
     detected = result.sketch.boxes_px()
-    matched = {}
-    if len(detected):
-        iou = iou_matrix(truth_px, detected)
-        for t, d in zip(*linear_sum_assignment(-iou)):
-            if iou[t, d] >= MATCH_IOU:
-                matched[int(t)] = result.sketch.boxes[d].id
+    matched = {t: result.sketch.boxes[d].id for t, d, _ in match_boxes(truth_px, detected, MATCH_IOU)}
     by_id = {b.id: b for b in result.structure.blocks}
     rows = [t for t in range(len(truth_m)) if t in matched and matched[t] in by_id]
     if not rows:

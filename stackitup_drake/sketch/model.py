@@ -19,6 +19,19 @@ def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return inter / np.maximum(area_a[:, None] + area_b[None, :] - inter, 1e-9)
 
 
+def match_boxes(truth: np.ndarray, found: np.ndarray, min_iou: float = 0.5) -> list[tuple[int, int, float]]:
+    """One-to-one (truth index, found index, IoU) pairs maximising the total IoU, those at ``min_iou`` or
+    more: how detected boxes are scored against intended ones."""
+    from scipy.optimize import linear_sum_assignment
+
+    truth, found = np.asarray(truth, float).reshape(-1, 4), np.asarray(found, float).reshape(-1, 4)
+    if len(truth) == 0 or len(found) == 0:
+        return []
+    iou = iou_matrix(truth, found)
+    rows, cols = linear_sum_assignment(-iou)
+    return [(int(r), int(c), float(iou[r, c])) for r, c in zip(rows, cols) if iou[r, c] >= min_iou]
+
+
 @dataclass
 class SketchBox:
     """One drawn block. box_px = [x0, y0, x1, y1] (pixels, y down); box_m = [x0, z0, x1, z1] (metres, z up)."""

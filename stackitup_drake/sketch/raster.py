@@ -39,6 +39,7 @@ import cv2
 import numpy as np
 
 from stackitup_drake.errors import SketchError
+from stackitup_drake.sketch.model import iou_matrix
 
 # Every threshold of the reader is one of the constants below; lengths in stroke widths ("_STROKES") are
 # multiples of the measured stroke width, "_REL" fractions of the reference named in the comment.
@@ -757,13 +758,9 @@ def _with_layer_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
 
 
 def iou_boxes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N, M) IoU of inclusive pixel boxes [x0, y0, x1, y1]."""
-    ix = np.clip(np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]) + 1, 0, None)
-    iy = np.clip(np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]) + 1, 0, None)
-    area_a = (a[:, 2] - a[:, 0] + 1) * (a[:, 3] - a[:, 1] + 1)
-    area_b = (b[:, 2] - b[:, 0] + 1) * (b[:, 3] - b[:, 1] + 1)
-    inter = ix * iy
-    return inter / np.maximum(area_a[:, None] + area_b[None, :] - inter, 1e-9)
+    """(N, M) IoU of inclusive pixel boxes [x0, y0, x1, y1] (pixel centres at both ends)."""
+    one = np.array([0.0, 0.0, 1.0, 1.0])
+    return iou_matrix(np.asarray(a, float) + one, np.asarray(b, float) + one)
 
 
 def _inside_share(boxes: np.ndarray, outer: np.ndarray) -> np.ndarray:
