@@ -64,6 +64,12 @@ class Sketch:
     scale_m_per_px: float
     boxes: list[SketchBox] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)  # what the reader was unsure of, one line each
+    stroke_px: float | None = None  # the outlines' stroke width (a raster's; None for an exact vector file)
+
+    @property
+    def stroke_m(self) -> float:
+        """The stroke width in metres at the sketch's scale (0 for a vector file): the drawing's own noise."""
+        return 0.0 if self.stroke_px is None else float(self.stroke_px) * self.scale_m_per_px
 
     def boxes_m(self) -> np.ndarray:
         """(N, 4) array of [x0, z0, x1, z1] in metres."""
@@ -83,9 +89,11 @@ class Sketch:
             "scale_m_per_px": float(self.scale_m_per_px),
             "boxes": [b.to_dict() for b in self.boxes],
             "warnings": list(self.warnings),
+            "stroke_px": None if self.stroke_px is None else round(float(self.stroke_px), 2),
         }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Sketch:
         return cls(d.get("image"), float(d["scale_m_per_px"]), [SketchBox.from_dict(b) for b in d["boxes"]],
-                   [str(w) for w in d.get("warnings", [])])
+                   [str(w) for w in d.get("warnings", [])],
+                   None if d.get("stroke_px") is None else float(d["stroke_px"]))

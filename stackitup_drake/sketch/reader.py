@@ -119,7 +119,7 @@ def _from_raster(r: RasterResult, path: Path, library: BlockLibrary) -> SketchRe
         keep[np.flatnonzero(keep)[~plausible]] = False
         fit = _assign(boxes[keep], colours[keep], library, path)
     kept = np.flatnonzero(keep)
-    sketch = build_sketch(boxes[kept], fit, str(path))
+    sketch = build_sketch(boxes[kept], fit, str(path), r.stroke_px)
     order = kept[_order(boxes[kept])]
     return SketchReading(sketch, fit.mode, "raster", r.angle_deg, r.coloured,
                          [r.boxes[i].color_hex for i in order], r)
@@ -212,7 +212,7 @@ def _order(boxes: np.ndarray) -> np.ndarray:
     return np.array([i for row in rows for i in sorted(row, key=lambda j: boxes[j, 0])], int)
 
 
-def build_sketch(boxes_px: np.ndarray, fit: TypeFit, image: str | None) -> Sketch:
+def build_sketch(boxes_px: np.ndarray, fit: TypeFit, image: str | None, stroke_px: float | None = None) -> Sketch:
     """Typed boxes in pixels -> a Sketch with metric boxes (table at z = 0, x = 0 at the structure's centre)."""
     boxes_px = np.asarray(boxes_px, float).reshape(-1, 4)
     s = fit.scale
@@ -225,5 +225,5 @@ def build_sketch(boxes_px: np.ndarray, fit: TypeFit, image: str | None) -> Sketc
         box_m = [s * (x0 - x_c), s * (y_table - y1), s * (x1 - x_c), s * (y_table - y0)]
         out.append(SketchBox(new_id, fit.types[i], float(fit.confidence[i]), [float(v) for v in boxes_px[i]],
                              [float(v) for v in box_m]))
-    return Sketch(image, float(s), out, list(fit.warnings))
+    return Sketch(image, float(s), out, list(fit.warnings), stroke_px)
 
