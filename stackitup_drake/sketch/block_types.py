@@ -253,8 +253,9 @@ def assign_types(
     type is clearly nearest (with a warning); a chromatic outline far from every library colour, or about
     as near two of them, is an error. A labelled box whose shape contradicts its colour's type takes the
     type that explains colour and shape best, or keeps its colour's type with a low confidence and a
-    warning. A sketch whose boxes all carry the same colour while their shapes disagree with that one type
-    is read as drawn with a coloured pen (shape mode).
+    warning. A sketch whose outlines are all about one colour (see _one_pen) is read as drawn with one pen
+    (shape mode, with a warning) unless that colour, as the label of the boxes near a type's colour, fits
+    their shapes about as well as the free shape fit (PEN_COST_MARGIN).
     """
     sizes = np.asarray(sizes, float).reshape(-1, 2)
     n = len(sizes)
@@ -273,15 +274,44 @@ def assign_types(
     lib_neutral = np.hypot(lib_lab[:, 1], lib_lab[:, 2]) < LIB_NEUTRAL_CHROMA
     labelled = np.where(neutral, (dbest <= NEUTRAL_MATCH_MAX) & lib_neutral[best], True)
     d2 = d[np.arange(n), order[:, 1]] if len(library) > 1 else np.full(n, np.inf)
+    if not labelled.any():
+        return fit_types(sizes, library)
+    # Outlines whose colour clearly names a type: a match, with the runner-up clearly further.
+    clear = labelled & (dbest <= COLOUR_MATCH_MAX) & (d2 - dbest >= COLOUR_CLEAR_MARGIN)
+    if n >= 2 and _one_pen(colours_lab) and len(set(best[clear])) <= 1:
+        # Every outline in about one colour, clearly naming at most one type (outlines that clearly name two
+        # types are labels): a pen (dark ink with a tint, a blue ballpoint, a whiteboard marker), unless
+        # that colour, as the label of the boxes it clearly names, explains their shapes about as well as
+        # the free shape fit (a sketch of one type drawn in its colour). A pen colour that names no type
+        # clearly carries no type.
+        free = fit_types(sizes, library)
+        if clear.any():
+            known = [library.names[best[i]] if clear[i] else None for i in range(n)]
+            if fit_types(sizes, library, known).cost - free.cost <= max(PEN_COST_MARGIN, PEN_COST_PER_BOX * n):
+                try:
+                    return _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, library,
+                                         where, box_names)
+                except SketchError:
+                    pass  # an outline off every type's colour: the pen reading below
+        pen = lab_hex(np.median(colours_lab, axis=0))
+        near = [library.names[i] for i in np.unique(best[clear])]
+        if near:
+            free.warnings = [f"every block is drawn in one pen, {pen}, the colour of {near[0]}, but the blocks' "
+                             "shapes do not fit that type: types read from the blocks' shapes"]
+        else:
+            free.warnings = [f"every block is drawn in {pen}, the colour of no block type: types read from the "
+                             "blocks' shapes"]
+        return free
+    return _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, library, where, box_names)
+
+
+def _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, library, where, box_names):
+    """The colour reading of assign_types: labelled boxes take their colour's type (a drifted colour its
+    clearly nearest, a shape that contradicts the colour the type explaining both), the others their shape's.
+    """
+    n = len(sizes)
+    best = order[:, 0]
     warnings = []
-    unmatched = labelled & ~neutral & (dbest > COLOUR_MATCH_MAX)
-    if n >= 2 and unmatched.all() and _one_pen(colours_lab):
-        # Every outline in one colour that no type has (a blue ballpoint): a pen, not labels. (A lone box in
-        # such a colour may as well be a mislabelled one: refused below.)
-        fit = fit_types(sizes, library)
-        fit.warnings = [f"every block is drawn in {lab_hex(np.median(colours_lab, axis=0))}, the colour of no block "
-                        "type: types read from the blocks' shapes"]
-        return fit
     for i in np.flatnonzero(labelled & ~neutral & (dbest > COLOUR_MATCH_MAX)):
         near = library.names[best[i]]
         if dbest[i] <= COLOUR_DRIFT_MAX and d2[i] - dbest[i] >= COLOUR_CLEAR_MARGIN:
@@ -294,15 +324,8 @@ def assign_types(
             f"block type (nearest: {near} {library[near].color}, colour difference {dbest[i]:.0f}{runner_up}); "
             "draw it in a type's colour or in dark ink"
         )
-    if not labelled.any():
-        return fit_types(sizes, library)
     known = [library.names[best[i]] if labelled[i] else None for i in range(n)]
     fit = fit_types(sizes, library, known)
-    if labelled.all() and n >= 2 and len(set(known)) == 1:
-        # One colour for everything: a coloured pen, unless the boxes really all look like that type.
-        free = fit_types(sizes, library)
-        if fit.cost - free.cost > max(PEN_COST_MARGIN, PEN_COST_PER_BOX * n):
-            return free
     switched, doubtful, shape_warnings = _colour_and_shape(sizes, d, dbest, labelled, known, fit.scale, library,
                                                            box_names)
     warnings += shape_warnings

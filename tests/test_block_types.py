@@ -1,0 +1,57 @@
+"""Block typing (sketch/block_types.py): one pen against colour labels, and the scale fit of ink-only sketches."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stackitup_drake.blocks import BlockLibrary
+from stackitup_drake.sketch.block_types import assign_types, hex_to_lab
+
+# A blue slab among warm cubes: a blue-black whiteboard marker is nearer the slab's blue than any other type.
+BLUE_SLAB = BlockLibrary.from_dict({"name": "blue-slab", "units": "m", "types": {
+    "cube_s": {"size": [0.039, 0.039, 0.039], "color": "#e6730c", "mass": 0.05},
+    "slab": {"size": [0.227, 0.04, 0.054], "color": "#2a7ce7", "mass": 0.3},
+    "brick": {"size": [0.171, 0.05, 0.069], "color": "#005b16", "mass": 0.3},
+    "cube_l": {"size": [0.06, 0.06, 0.06], "color": "#fb4d49", "mass": 0.1},
+}})
+
+
+def _pen(centre_lab, n: int, seed: int, spread=(6.0, 1.5, 2.5)) -> np.ndarray:
+    """n outline colours of one pen: its Lab colour, lighter or darker (light, photo) and a little off-hue."""
+    rng = np.random.default_rng(seed)
+    return np.asarray(centre_lab, float) + rng.normal(0.0, spread, (n, 3))
+
+
+def test_a_tinted_pen_near_one_types_colour_is_a_pen():
+    """Cubes drawn with a blue-black marker (some outlines just chromatic enough to read as colour, near the
+    slab's blue): one pen, so the types come from the shapes, with a warning naming the pen."""
+    sizes = np.array([[224, 280], [179, 148], [170, 152], [166, 168], [156, 165], [168, 154]], float)
+    for seed in range(5):
+        colours = _pen([52.0, 5.0, -13.0], len(sizes), seed)
+        fit = assign_types(sizes, colours, BLUE_SLAB)
+        assert fit.mode == "shape"
+        assert fit.types == ["cube_l"] + ["cube_s"] * 5
+        assert len(fit.warnings) == 1 and "one pen" in fit.warnings[0]
+
+
+def test_one_type_drawn_in_its_colour_stays_labelled():
+    """Every block a slab, drawn in the slab's blue: the colour fits the shapes, so it labels them."""
+    slab = hex_to_lab(["#2a7ce7"])[0]
+    sizes = np.array([[227, 54], [220, 57], [231, 52]], float)
+    fit = assign_types(sizes, _pen(slab, 3, 0, (2.0, 1.5, 1.5)), BLUE_SLAB)
+    assert fit.mode == "colour" and fit.types == ["slab"] * 3 and not fit.warnings
+
+
+def test_two_clear_colours_are_labels_even_when_near_each_other():
+    """Outlines in two colours that clearly name two types are labels, not one pen, even where a box's shape
+    is off its colour's type (it is reconsidered by colour and shape, not read as ink)."""
+    lib = BlockLibrary.from_dict({"name": "purples", "units": "m", "types": {
+        "cube": {"size": [0.017, 0.017, 0.017], "color": "#b26ec5", "mass": 0.01},
+        "plank": {"size": [0.177, 0.03, 0.014], "color": "#ff87b5", "mass": 0.05},
+        "post": {"size": [0.013, 0.03, 0.105], "color": "#006ad0", "mass": 0.03},
+    }})
+    cube, plank = hex_to_lab(["#b26ec5", "#ff87b5"])
+    colours = np.vstack([_pen(cube, 4, 1, (1.5, 1.0, 1.0)), _pen(plank, 1, 2, (1.0, 1.0, 1.0))])
+    sizes = np.array([[55, 52], [49, 61], [60, 63], [57, 61], [600, 48]], float)
+    fit = assign_types(sizes, colours, lib)
+    assert fit.mode == "colour" and fit.types == ["cube"] * 4 + ["plank"]
