@@ -136,6 +136,17 @@ LAYER_SAME_IOU = 0.9  # two holes this alike are one outline
 LAYER_PIECE_INSIDE = 0.8  # a hole of the whole drawing lying this much inside a layer's hole ...
 LAYER_PIECE_AREA = 1.2  # ... and not larger than it is that block, or a piece cut off it by another's edge
 
+# ---- hatching: a block's interior hatched with thinner strokes than its outline (a lighter hand), which cut it
+# into strips and triangles; the outlines alone (the thin strokes opened away) close the block
+HATCH_OPEN_STROKES = (0.8, 1.2, 1.6)  # openings tried, in stroke widths: the measured width is the hatching's own where it dominates the ink
+HATCH_REL = 0.8  # a hatch line is at most this fraction of its block's outline width (a hatch pen is pressed lighter; outlines vary +-10 %)
+HATCH_MIN_SW = 3.0  # px: under this stroke width a thin and a normal stroke are a pixel apart: no hatching is looked for
+HATCH_MIN_WIDTH_REL = 0.5  # a removed line is at least half the opening wide (narrower residue is a stroke's shaved rim)
+HATCH_LINE_STROKES = 3.0  # a hatch line is a thin stroke at least this many stroke widths long (not a speck)
+HATCH_MIN_LINES = 2  # at least this many parallel hatch lines at distinct offsets (fragments of one weak edge are collinear)
+HATCH_ANGLE_TOL = 20.0  # degrees: hatch lines of one block are parallel within this
+HATCH_OFFSET_STROKES = 1.0  # two hatch lines are distinct when their offsets differ by a stroke width
+
 # ---- per box
 LOCAL_STROKE_PERCENTILE = 90  # an outline's width: its ridge's 90th percentile (the core, not thin ends)
 MIN_OUTLINE_PIXELS = 10  # fewer outline pixels than this: the global stroke width instead
@@ -147,7 +158,8 @@ COLOURED_MIN_CHROMA = 15.0  # median outline chroma (Lab) from which a sketch re
 EDGE_TOL_STROKES, EDGE_TOL_PX = 1.5, 2.0
 
 # ---- filled sketches, strips, ground line
-FILLED_MIN_FILL = 0.06  # median interior ink score from which a sketch can be a filled one (paper: ~0)
+FILLED_MIN_FILL = 0.06  # median interior ink score over the paper's from which a sketch can be a filled one
+MIN_FILL_PIXELS = 4  # an interior's fill is measured on at least this many pixels away from the strokes
 FILLED_REL, FILLED_SHARE = 0.5, 0.6  # filled: 60 % of the interiors at least half the median fill
 UNFILLED_REL = 0.4  # in a filled sketch, an interior under 40 % of the median fill is a gap between blocks
 STRIP_MAX_STROKES = 1.5  # a strip's interior is under this many of its stroke widths (an edge drawn twice) ...
@@ -515,6 +527,7 @@ class _Hole:
     roi: np.ndarray  # the hole (islands filled) inside bbox
     drawn: float = 1.0  # fraction of its outline that is drawn ink rather than bridged by gap closing
     small: bool = False  # under MIN_LONG_STROKES across: a block only if the library has one its size
+    hatched: bool = False  # closed only with the hatching inside it opened away (its fill says nothing)
 
 
 def _holes(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -757,6 +770,76 @@ def _with_layer_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
     return [h for h, k in zip(holes, keep) if k] + added
 
 
+def _thin_lines(thin: np.ndarray, dist: np.ndarray, sw: float) -> np.ndarray:
+    """(K, 8) the elongated components of a thin-stroke mask: centre x, y, direction (degrees mod 180), bbox
+    x0, y0, x1, y1 and width (as _box_strokes measures an outline: its 90th percentile half-width)."""
+    n, lab, stats, cents = cv2.connectedComponentsWithStats(thin, connectivity=8)
+    lines = []
+    for i in range(1, n):
+        x, y, w, h, _ = stats[i]
+        ys, xs = np.nonzero(lab[y : y + h, x : x + w] == i)
+        if len(xs) < 3 or max(w, h) < HATCH_LINE_STROKES * sw:
+            continue
+        evals, evecs = np.linalg.eigh(np.cov(np.vstack([xs, ys]).astype(float)))
+        if 2.0 * math.sqrt(3.0 * max(evals[1], 0.0)) < HATCH_LINE_STROKES * sw:  # a bar of length L: variance L^2 / 12
+            continue
+        angle = math.degrees(math.atan2(evecs[1, 1], evecs[0, 1])) % 180.0
+        width = 2.0 * float(np.percentile(dist[y + ys, x + xs], LOCAL_STROKE_PERCENTILE)) - 1.0
+        lines.append((cents[i][0], cents[i][1], angle, x, y, x + w - 1, y + h - 1, width))
+    return np.array(lines).reshape(-1, 8)
+
+
+def _hatched(lines: np.ndarray, interior: np.ndarray, outline: float, sw: float) -> bool:
+    """Whether at least HATCH_MIN_LINES parallel thin lines at distinct offsets lie inside an interior."""
+    x0, y0, x1, y1 = interior
+    m = sw  # a hatch line reaches the outline's inner edge, at most a stroke width past the interior
+    sel = lines[(lines[:, 3] >= x0 - m) & (lines[:, 5] <= x1 + m) & (lines[:, 4] >= y0 - m) & (lines[:, 6] <= y1 + m)
+                & (lines[:, 7] <= HATCH_REL * outline)]
+    if len(sel) < HATCH_MIN_LINES:
+        return False
+    ref = float(np.median(sel[:, 2]))
+    par = sel[np.abs((sel[:, 2] - ref + 90.0) % 180.0 - 90.0) <= HATCH_ANGLE_TOL]
+    t = math.radians(ref)
+    offsets = np.sort(-math.sin(t) * par[:, 0] + math.cos(t) * par[:, 1])
+    return len(offsets) > 0 and 1 + int((np.diff(offsets) >= HATCH_OFFSET_STROKES * sw).sum()) >= HATCH_MIN_LINES
+
+
+def _with_hatched_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
+    """``holes`` with each hatched block closed by its outline alone: hatching drawn with a thinner stroke
+    than the outline cuts the interior into strips (level hatching, each a rectangle) or triangles. With the
+    thinner strokes opened away, the outline closes one hole; it replaces the pieces inside it when at least
+    two parallel lines at distinct offsets, each thinner than that outline, lie inside it (a weak edge
+    between two blocks that the opening breaks leaves collinear fragments, not parallel lines)."""
+    sw = page.ink.sw
+    if sw < HATCH_MIN_SW:
+        return holes
+    dist = cv2.distanceTransform(page.mask, cv2.DIST_L2, 3)
+    added: list[_Hole] = []
+    for f in HATCH_OPEN_STROKES:
+        d = int(round(f * sw))
+        thick = cv2.morphologyEx(page.mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d)))
+        # the opening also shaves a pixel off the strokes' ragged rims: those are no lines
+        rimless = page.mask & (1 - cv2.dilate(thick, np.ones((3, 3), np.uint8)))
+        lines = _thin_lines(_drop_specks(rimless, sw), dist, sw)
+        lines = lines[lines[:, 7] >= HATCH_MIN_WIDTH_REL * d]
+        if len(lines) < HATCH_MIN_LINES:
+            continue
+        for h in sorted(_holes_in_drawing(thick, sw), key=lambda x: -x.area):
+            base = np.array([x.interior for x in holes]).reshape(-1, 4)
+            if h.small or (len(base) and (iou_boxes(h.interior[None], base) >= LAYER_SAME_IOU).any()):
+                continue  # closed as drawn: nothing cut it
+            if any(_inside_share(a.interior[None], h.interior)[0] >= LAYER_PIECE_INSIDE for a in added):
+                continue
+            if not _hatched(lines, h.interior, _box_strokes(page.mask, dist, h.interior, sw)[2], sw):
+                continue
+            areas = np.array([x.area for x in holes])
+            pieces = (_inside_share(base, h.interior) >= LAYER_PIECE_INSIDE) & (areas < LAYER_PIECE_AREA * h.area)
+            h.hatched = True
+            holes = [x for x, p in zip(holes, pieces) if not p] + [h]
+            added.append(h)
+    return holes
+
+
 def iou_boxes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(N, M) IoU of inclusive pixel boxes [x0, y0, x1, y1] (pixel centres at both ends)."""
     one = np.array([0.0, 0.0, 1.0, 1.0])
@@ -896,11 +979,28 @@ def find_ground_line(mask: np.ndarray, boxes: np.ndarray, sw: float) -> float | 
 
 
 def _interior_fill(score: np.ndarray, far: np.ndarray, interior: np.ndarray) -> float:
-    """Median ink score inside a box, away from the strokes (0 = bare paper)."""
+    """Median ink score inside a box, away from the strokes (0 = bare paper); NaN where no pixel of it is
+    far enough from them (a thin interior, all anti-aliased rim)."""
     x0, y0, x1, y1 = interior.astype(int)
     sc = score[y0 : y1 + 1, x0 : x1 + 1]
     sel = far[y0 : y1 + 1, x0 : x1 + 1]
-    return float(np.median(sc[sel])) if sel.sum() >= 4 else float(np.median(sc))
+    return float(np.median(sc[sel])) if sel.sum() >= MIN_FILL_PIXELS else math.nan
+
+
+def _medial_fill(score: np.ndarray, off_ink: np.ndarray, interior: np.ndarray) -> float:
+    """Median ink score along an interior's medial line (its pixels farthest from the strokes): a rougher
+    fill for interiors too thin for :func:`_interior_fill` (a small page, where every interior is thin)."""
+    x0, y0, x1, y1 = interior.astype(int)
+    d = off_ink[y0 : y1 + 1, x0 : x1 + 1]
+    return float(np.median(score[y0 : y1 + 1, x0 : x1 + 1][d >= d.max() - 0.5]))
+
+
+def _paper_level(score: np.ndarray, far: np.ndarray, interiors: np.ndarray) -> float:
+    """The paper's own ink score: the median far from every stroke and outside every interior."""
+    out = far.copy()
+    for x0, y0, x1, y1 in interiors.astype(int):
+        out[y0 : y1 + 1, x0 : x1 + 1] = False
+    return float(np.median(score[out])) if out.sum() >= MIN_FILL_PIXELS else 0.0
 
 
 def _resolve_strips(
@@ -919,7 +1019,7 @@ def _resolve_strips(
     boxes = boxes.copy()
     keep = np.ones(len(boxes), bool)
     strip = np.zeros(len(boxes), bool)
-    ref_fill = float(np.median(fills)) if len(fills) else 0.0
+    ref_fill = float(np.nanmedian(fills)) if (~np.isnan(fills)).any() else 0.0
     for axis in (0, 1):  # 0: a vertical strip beside blocks on its left/right; 1: a horizontal strip
         lo, hi, plo, phi = (0, 2, 1, 3) if axis == 0 else (1, 3, 0, 2)
         for s in range(len(boxes)):
@@ -1063,7 +1163,8 @@ class _Candidates:
     boxes: np.ndarray
     interiors: np.ndarray
     strokes: np.ndarray
-    fills: np.ndarray
+    fills: np.ndarray  # over the paper's level; NaN where too thin to measure away from the strokes
+    medial: np.ndarray  # the rougher fill along each interior's medial line
 
 
 def _candidates(page: _Page, holes: list[_Hole]) -> _Candidates:
@@ -1073,9 +1174,15 @@ def _candidates(page: _Page, holes: list[_Hole]) -> _Candidates:
     strokes = np.array([min(_box_strokes(page.mask, dist, h.interior, sw)[2], 3 * sw) for h in holes])
     half = 0.5 + strokes / 2  # interior edge (a pixel centre) -> stroke centre line
     boxes = interiors + np.column_stack([-half, -half, half, half])
-    far = cv2.distanceTransform(1 - page.mask, cv2.DIST_L2, 3) >= 0.5 * sw + 1.5  # off the strokes' soft edges
-    fills = np.array([_interior_fill(page.score, far, b) for b in interiors])
-    return _Candidates(holes, boxes, interiors, strokes, fills)
+    off_ink = cv2.distanceTransform(1 - page.mask, cv2.DIST_L2, 3)
+    far = off_ink >= 0.5 * sw + 1.5  # off the strokes' soft edges
+    # a fill is how much an interior is tinted over the paper around it (a photo's paper is not quite white)
+    paper = _paper_level(page.score, far, interiors)
+    fills = np.array([_interior_fill(page.score, far, b) for b in interiors]) - paper
+    medial = np.array([_medial_fill(page.score, off_ink, b) for b in interiors]) - paper
+    hatched = np.array([h.hatched for h in holes], bool)
+    fills[hatched] = medial[hatched] = math.nan  # hatching is no fill
+    return _Candidates(holes, boxes, interiors, strokes, fills, medial)
 
 
 def _select(page: _Page, c: _Candidates) -> tuple[np.ndarray, np.ndarray, np.ndarray, float | None, bool]:
@@ -1083,11 +1190,15 @@ def _select(page: _Page, c: _Candidates) -> tuple[np.ndarray, np.ndarray, np.nda
     areas = np.array([h.area for h in c.holes])
     keep = areas >= MIN_AREA_REL * areas.max()  # letters and specks beside real blocks
     filled = False
-    if keep.sum() >= 2:  # a filled sketch: most interiors tinted; an untinted hole is a gap between blocks
-        ref = np.median(c.fills[keep])
-        filled = bool(ref >= FILLED_MIN_FILL and (c.fills[keep] >= FILLED_REL * ref).mean() >= FILLED_SHARE)
+    # Only interiors whose fill could be measured away from the strokes vote; where none could (a small page),
+    # the medial-line fill of every interior.
+    fills = c.fills if (keep & ~np.isnan(c.fills)).any() else c.medial
+    known = keep & ~np.isnan(fills)
+    if keep.sum() >= 2 and known.any():  # a filled sketch: most interiors tinted; an untinted hole is a gap
+        ref = np.median(fills[known])
+        filled = bool(ref >= FILLED_MIN_FILL and (fills[known] >= FILLED_REL * ref).mean() >= FILLED_SHARE)
         if filled:
-            keep &= c.fills >= UNFILLED_REL * ref
+            keep &= ~(fills < UNFILLED_REL * ref)  # (an unmeasured fill is no gap)
     tol = _tolerance(c.strokes)
     ground = find_ground_line(page.mask, c.boxes[keep], page.ink.sw)
     idx = np.flatnonzero(keep)
@@ -1096,7 +1207,8 @@ def _select(page: _Page, c: _Candidates) -> tuple[np.ndarray, np.ndarray, np.nda
     if ground is not None:
         span = page.mask.shape[1]
         ext = np.vstack([ext, [-span, ground, 2 * span, ground + span]])
-        fills, strokes = np.append(fills, np.median(fills)), np.append(strokes, page.ink.sw)
+        ref = np.nanmedian(fills) if (~np.isnan(fills)).any() else 0.0
+        fills, strokes = np.append(fills, ref), np.append(strokes, page.ink.sw)
     ext, strip_keep, is_strip = _resolve_strips(ext, fills, strokes, filled, tol)
     boxes = c.boxes.copy()
     boxes[idx] = ext[: len(idx)]
@@ -1145,7 +1257,7 @@ def detect_boxes(path: str | Path) -> RasterResult:
     """Read an image and return its block outlines (see the module docstring)."""
     path = Path(path)
     page = _prepare(path)
-    holes = _with_layer_holes(page, _holes_in_drawing(page.mask, page.ink.sw))
+    holes = _with_hatched_holes(page, _with_layer_holes(page, _holes_in_drawing(page.mask, page.ink.sw)))
     if not holes:
         raise SketchError(f"{path}: no closed block outline found (draw each block as a closed rectangle)")
     cand = _candidates(page, holes)

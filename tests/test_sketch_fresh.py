@@ -1,0 +1,64 @@
+"""The raster reader on fresh generated sketches (benchmarks/generalisation.py's material): sloppy hands with
+hatched blocks, and small pages whose thin interiors are all stroke rim. Each case is one sketch of the fresh
+benchmark (seed 11), drawn again here from its parameters."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stackitup_drake.sketch.model import match_boxes
+from stackitup_drake.sketch.raster import detect_boxes
+from stackitup_drake.sketch.reader import read_sketch
+
+
+def _draw(tmp_path, library_index, seed, source, style, paper, rotation, page, n_blocks, label=False, arrows=False,
+          dimensions=False):
+    from stackitup_drake.synth.fresh import fresh_structure, random_library
+    from stackitup_drake.synth.sketches import render_sketch, save_sketch
+
+    lib = random_library(np.random.default_rng([11, 1, library_index]), name="fresh")
+    fresh = fresh_structure(lib, seed, source, n_blocks=n_blocks)
+    r = render_sketch(fresh.boxes_m, lib, style=style, seed=seed, paper=paper, rotation_deg=rotation, label=label,
+                      arrows=arrows, dimensions=dimensions, page_px=page)
+    path = tmp_path / "fresh.jpg"
+    save_sketch(r, path)
+    truth = np.array([b[1:] for b in r.drawn_px], float)
+    return lib, path, truth, r
+
+
+def _scores(path, lib, truth) -> tuple[int, int]:
+    found = np.array([b.box_px for b in read_sketch(path, lib).boxes], float)
+    return len(match_boxes(truth, found)), len(found)
+
+
+@pytest.mark.parametrize("library_index, seed, source, rotation, page, n_blocks, arrows, dimensions", [
+    (6, 280619287, "twin-towers", -7.317, 1130, 6, True, True),  # sketch 002: two hatched column blocks
+    (10, 1339523719, "generator", -6.42, 479, 7, False, False),  # sketch 028: two hatched cubes
+])
+def test_hatched_blocks_are_read_whole(tmp_path, library_index, seed, source, rotation, page, n_blocks, arrows,
+                                       dimensions):
+    """Hatching drawn thinner than the outlines cuts a block's interior into strips and triangles: with the
+    thin strokes opened away the outline closes the block, which replaces its pieces (before: 7 of 9 and 5 of
+    7 blocks read, the hatched ones missed)."""
+    lib, path, truth, r = _draw(tmp_path, library_index, seed, source, "sloppy", "photo", rotation, page, n_blocks,
+                                arrows=arrows, dimensions=dimensions)
+    assert r.extras.get("hatched")
+    matched, found = _scores(path, lib, truth)
+    assert matched == found == len(truth)
+
+
+@pytest.mark.parametrize("library_index, seed, source, rotation, page, n_blocks, label, dimensions, least", [
+    (15, 1305830340, "generator", 0.249, 696, 3, False, False, 2),  # sketch 034: 0 of 2 read before
+    (3, 1298517308, "generator", -8.371, 411, 5, True, True, 4),  # sketch 113: 0 of 5 read before
+])
+def test_a_sloppy_sketch_is_not_taken_for_a_filled_one(tmp_path, library_index, seed, source, rotation, page,
+                                                        n_blocks, label, dimensions, least):
+    """Thin interiors, where every pixel is the strokes' blurred rim, and hatching's pieces looked tinted, so
+    the sketch was read as a filled one and its untinted (real) blocks dropped as gaps. Fills are now measured
+    over the paper's own level and only away from the strokes, and hatching is no fill."""
+    lib, path, truth, _ = _draw(tmp_path, library_index, seed, source, "sloppy", "photo", rotation, page, n_blocks,
+                                label=label, dimensions=dimensions)
+    assert not detect_boxes(path).filled
+    matched, _ = _scores(path, lib, truth)
+    assert matched >= least
