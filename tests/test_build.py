@@ -66,15 +66,59 @@ def test_regularise_aligns_a_drawn_stack_and_closes_side_gaps():
     ])
     sizes = np.array([[0.06, 0.03], [0.06, 0.03], [0.04, 0.15]])
     snaps: list[dict] = []
-    out = regularise_front_boxes(drawn, sizes, min_height=0.02, snaps=snaps)
+    out = regularise_front_boxes(drawn, sizes, min_height=0.02, snaps=snaps, stroke_m=0.0015)
     assert out[1, 0] == pytest.approx(out[0, 2])  # touching
     assert (out[2, 0] + out[2, 2]) / 2 == pytest.approx((out[0, 0] + out[0, 2]) / 2)  # centred on it
     assert out[2, 1] == pytest.approx(0.03)
     # every snap is in the log: what moved, onto what, and how far
-    made = {(r["block"], r["snap"], tuple(r["to"])): r["moved_m"] for r in snaps}
+    made: dict[tuple, float] = {}
+    for r in snaps:  # (the last pass records every alignment again, moved or not)
+        key = (r["block"], r["snap"], tuple(r["to"]))
+        made[key] = made.get(key, 0.0) + r["moved_m"]
     assert made[(2, "rests on", (0,))] == pytest.approx(-0.003)
     assert made[(1, "touches", (0,))] == pytest.approx(-0.0015)  # the drawn 1.5 mm gap closed
     assert made[(2, "centred on", (0,))] == pytest.approx(-0.003)
+
+
+def test_regularise_keeps_what_the_drawing_does_on_purpose():
+    # on a 10 cm base, drawn with a 1 mm pen: a 10 cm board pushed 8 mm right (8 %), a 9 cm board on it
+    # with its left edges lined up (centring it would move it 5 mm), and a board 1 cm clear of the base
+    drawn = np.array([
+        [-0.05, 0.0, 0.05, 0.02],
+        [0.06, 0.0, 0.16, 0.02],
+        [-0.042, 0.02, 0.058, 0.04],
+        [-0.042, 0.04, 0.048, 0.06],
+    ])
+    sizes = np.array([[0.1, 0.02], [0.1, 0.02], [0.1, 0.02], [0.09, 0.02]])
+    snaps: list[dict] = []
+    out = regularise_front_boxes(drawn, sizes, min_height=0.02, snaps=snaps, stroke_m=0.001)
+    assert (out[2, 0] + out[2, 2]) / 2 == pytest.approx(0.008)  # the offset stays
+    assert out[3, 0] == pytest.approx(out[2, 0])  # left edges lined up, not centred
+    assert out[1, 0] - out[0, 2] == pytest.approx(0.01)  # the gap stays (3 strokes + 5 % of 10 cm is 8 mm)
+    said = {(r["block"], r["snap"]) for r in snaps}
+    assert {(2, "kept its offset from"), (1, "kept its gap from")} <= said
+
+
+def test_graph_of_a_sketch_leaves_out_alignments_drawn_off_on_purpose(dev_library):
+    from stackitup_drake.relations.graph import graph_from_sketch
+    from stackitup_drake.sketch.model import Sketch, SketchBox
+
+    long = next(t for t in dev_library if t.size[0] >= 3 * t.size[2])
+    w, h = long.size[0], long.size[2]
+
+    def sketch(offset: float) -> Sketch:
+        boxes = [[-w / 2, 0.0, w / 2, h], [-w / 2 + offset, h, w / 2 + offset, 2 * h]]
+        return Sketch(None, 0.001, [SketchBox(k, long.name, 1.0, [0, 0, 1, 1], b) for k, b in enumerate(boxes)],
+                      stroke_px=1.0)
+
+    def aligned(offset: float) -> set[str]:
+        return {r.type for r in graph_from_sketch(sketch(offset), dev_library).relations
+                if r.type.startswith("vertical-aligned")}
+
+    # a 1 % slip is the hand's: centred (and both edges); 10 % is meant (the paper's classifiers, at 15 %,
+    # would still call it aligned)
+    assert aligned(0.01 * w) == {"vertical-aligned-centroid", "vertical-aligned-left", "vertical-aligned-right"}
+    assert aligned(0.10 * w) == set()
 
 
 # --- hidden supports ---------------------------------------------------------------------------------

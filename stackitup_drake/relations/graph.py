@@ -369,15 +369,58 @@ def graph_from_front_boxes(blocks: list[GraphBlock], boxes_xz: np.ndarray) -> Re
 def graph_from_sketch(sketch, library) -> RelationGraph:
     """The abstract relation graph G0 of a read sketch (:class:`stackitup_drake.sketch.Sketch`), read off
     its boxes regularised with the library's true sizes (each block's ``box_m``)."""
-    from stackitup_drake.sketch.regularise import regularised_sketch_boxes
+    from stackitup_drake.sketch.regularise import decided_pairs, drawing_noise, regularised_sketch_boxes
 
-    boxes = regularised_sketch_boxes(sketch, library)
+    snaps: list[dict] = []
+    boxes = regularised_sketch_boxes(sketch, library, snaps)
     blocks = [
         GraphBlock(b.id, b.type, list(library[b.type].size) if b.type in library else None,
                    [float(v) for v in boxes[k]])
         for k, b in enumerate(sketch.boxes)
     ]
-    return graph_from_front_boxes(blocks, boxes)
+    graph = graph_from_front_boxes(blocks, boxes)
+    # Where the regularisation kept an offset, overhang or gap the drawing shows on purpose (larger than its
+    # noise), the paper's looser classifiers may still read an alignment, full support or contact, which the
+    # refinement would snap away: those relations follow the regularisation's decision instead.
+    decided = decided_pairs(snaps)
+    row = {b.id: k for k, b in enumerate(sketch.boxes)}
+
+    def overhangs(top: int, base: int) -> bool:
+        a, b = boxes[row[top]], boxes[row[base]]
+        if a[2] - a[0] > b[2] - b[0]:
+            return False
+        return max(b[0] - a[0], a[2] - b[2]) >= drawing_noise(sketch.stroke_m, a[2] - a[0], b[2] - b[0])
+
+    kept = []
+    for r in graph.relations:
+        pair = tuple(r.args)
+        if r.type in _ALIGNMENT and pair in decided["aligned"] and decided["aligned"][pair] != _ALIGNMENT[r.type]:
+            a, b = boxes[row[pair[0]]], boxes[row[pair[1]]]
+            if abs(_X_OFFSET[_ALIGNMENT[r.type]](a, b)) > 1e-9:  # not made exact: not meant
+                continue
+        if r.type == "touching-along-x" and frozenset(pair) in decided["gaps"]:
+            continue
+        contact = (r.top[0], r.base[0]) if r.is_pattern and len(r.top) == len(r.base) == 1 else pair
+        if r.type in _OVERHANG_OF and contact in decided["rests"] and overhangs(*contact):
+            r = RelationInstance(_OVERHANG_OF[r.type], r.args, r.base, r.top)
+        kept.append(r)
+    graph.relations = kept
+    return graph
+
+
+_ALIGNMENT = {"vertical-aligned-centroid": "centre", "vertical-aligned-left": "left", "vertical-aligned-right": "right"}
+# A top the paper's classifiers call entirely on its base though it sticks out by more than the drawing's
+# noise: partly on it (and the pattern, a cantilever).
+_OVERHANG_OF = {
+    "supported-by-fully": "supported-by-partially",
+    "single-block-stack": "cantilever-with-counterbalance",
+}
+# The x difference each alignment makes zero, on [x0, z0, x1, z1] boxes.
+_X_OFFSET = {
+    "centre": lambda a, b: (a[0] + a[2] - b[0] - b[2]) / 2,
+    "left": lambda a, b: a[0] - b[0],
+    "right": lambda a, b: a[2] - b[2],
+}
 
 
 def graph_from_structure(structure) -> RelationGraph:
