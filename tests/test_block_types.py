@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from stackitup_drake.blocks import BlockLibrary
-from stackitup_drake.sketch.block_types import assign_types, hex_to_lab
+from stackitup_drake.sketch.block_types import assign_types, fit_types, hex_to_lab
 
 # A blue slab among warm cubes: a blue-black whiteboard marker is nearer the slab's blue than any other type.
 BLUE_SLAB = BlockLibrary.from_dict({"name": "blue-slab", "units": "m", "types": {
@@ -55,3 +55,41 @@ def test_two_clear_colours_are_labels_even_when_near_each_other():
     sizes = np.array([[55, 52], [49, 61], [60, 63], [57, 61], [600, 48]], float)
     fit = assign_types(sizes, colours, lib)
     assert fit.mode == "colour" and fit.types == ["cube"] * 4 + ["plank"]
+
+
+# Two slabs 1.2 times apart on one side, and a bar: two boxes drawn between the slabs, side by side about the
+# same size, are one type read together, not one of each.
+SLABS = BlockLibrary.from_dict({"name": "slabs", "units": "m", "types": {
+    "slab1": {"size": [0.09, 0.03, 0.022], "color": "#e6194b", "mass": 0.05},
+    "slab2": {"size": [0.09, 0.03, 0.027], "color": "#f58231", "mass": 0.06},
+    "bar": {"size": [0.24, 0.03, 0.035], "color": "#3cb44b", "mass": 0.2},
+    "brick": {"size": [0.11, 0.03, 0.075], "color": "#4363d8", "mass": 0.2},
+}})
+
+
+def test_near_identical_boxes_between_two_types_share_one():
+    sizes = np.array([[231, 35], [107, 73], [90, 25.0], [88, 23.8], [251, 34]], float)  # px at 1 mm
+    fit = assign_types(sizes, None, SLABS)
+    assert fit.types[:2] == ["bar", "brick"] and fit.types[4] == "bar"
+    assert fit.types[2] == fit.types[3] and fit.types[2] in ("slab1", "slab2")
+    assert fit.confidence[2] < 0.9 or fit.confidence[3] < 0.9  # one of them moved: not a sure reading
+
+
+def test_scaled_copies_warn_that_the_scale_is_ambiguous():
+    """Only cubes of a library of several cube sizes: any cube type fits at its own scale. The reading says
+    so (a warning, low confidence) instead of silently picking one."""
+    lib = BlockLibrary.from_dict({"name": "cubes", "units": "m", "types": {
+        "cube_s": {"size": [0.032, 0.032, 0.032], "color": "#e6194b", "mass": 0.03},
+        "cube_m": {"size": [0.057, 0.057, 0.057], "color": "#f58231", "mass": 0.1},
+        "cube_l": {"size": [0.079, 0.079, 0.079], "color": "#3cb44b", "mass": 0.3},
+        "plank": {"size": [0.219, 0.03, 0.017], "color": "#4363d8", "mass": 0.1},
+    }})
+    rng = np.random.default_rng(0)
+    sizes = 50.0 * np.exp(rng.normal(0.0, 0.06, (6, 2)))
+    fit = fit_types(sizes, lib)
+    assert len(set(fit.types)) == 1 and fit.types[0].startswith("cube")
+    assert np.all(fit.confidence < 0.5)
+    assert len(fit.warnings) == 1 and "two scales" in fit.warnings[0]
+    # a plank beside them pins the scale: no warning
+    fit = fit_types(np.vstack([sizes, [[0.219 * 50 / 0.057, 0.017 * 50 / 0.057]]]), lib)
+    assert fit.types == ["cube_m"] * 6 + ["plank"] and not fit.warnings

@@ -17,6 +17,7 @@ small or large) gets a low confidence, a well-determined box a confidence near 1
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 
 import cv2
@@ -65,6 +66,18 @@ PEN_COST_MARGIN, PEN_COST_PER_BOX = 2.0, 0.5
 # log-scale moves by less than REFINE_TOL.
 SCALE_STEPS_PER_SIGMA, SCALE_PAD_SIGMAS = 10, 3
 REFINE_ROUNDS, REFINE_TOL = 8, 1e-6
+# A drawing repeats its types: each distinct type a reading uses costs this much, so two near-identical boxes
+# between two types are read as one of them together rather than one each, and a box that a type already in
+# the drawing explains almost as well takes that type. Half the cost of the nearest two types the generated
+# libraries allow (0.2 log apart on one side: rho(0.2 / SIGMA_LOG) = 1.02), so an exactly drawn box never
+# changes type.
+TYPE_USE_COST = 0.5
+# The scale is ambiguous, with a warning, where another local minimum of the fit's cost over log-scale, at
+# least SCALE_SEPARATION (log) away, reads some boxes as other types and costs at most SCALE_AMBIGUOUS more
+# (cost units are about nats: that reading is at least a third as likely). A library of scaled copies (cubes
+# of several sizes, planks 1.4 times each other) drawn with nothing else gives such sketches: no shape fit can
+# tell them apart, so the reader says so.
+SCALE_SEPARATION, SCALE_AMBIGUOUS = 2 * SIGMA_LOG, 1.0
 
 
 @dataclass
@@ -203,7 +216,7 @@ def fit_types(
     uu = float(u[g])
     for _ in range(REFINE_ROUNDS):
         c = _pair_costs(log_wh, log_t, np.array([uu]))[0]
-        t_idx = np.where(free, c.argmin(axis=1), kidx)
+        t_idx = _choose(c, free, kidx)
         r = log_t[t_idx] - log_wh  # u that would fit each dimension exactly
         w = 1.0 / (1.0 + ((uu - r) / SIGMA_LOG) ** 2)
         num, den = float((w * r).sum()), float(w.sum())
@@ -215,24 +228,81 @@ def fit_types(
             break
         uu = new
     c = _pair_costs(log_wh, log_t, np.array([uu]))[0]
-    t_idx = np.where(free, c.argmin(axis=1), kidx)
-    best_cost = float(c[np.arange(n), t_idx].sum())
-    if scale_prior is not None:
-        best_cost += float(((uu - np.log(scale_prior[0])) / scale_prior[1]) ** 2)
-    best_cost = min(best_cost, float(total[g]))
+    t0 = np.where(free, c.argmin(axis=1), kidx)  # each box's own best type at the fitted scale
+    t_idx = _choose(c, free, kidx)
+    pc = float(((uu - np.log(scale_prior[0])) / scale_prior[1]) ** 2) if scale_prior is not None else 0.0
+    best_cost = float(c[np.arange(n), t_idx].sum()) + pc
+    best_own = min(float(c[np.arange(n), t0].sum()) + pc, float(total[g]))
 
     conf = np.ones(n)
     if free.any() and len(names) > 1:
-        # Margin: the cheapest whole-sketch cost with box i forced off its chosen type (scale free).
+        # Margin: the cheapest whole-sketch cost with box i forced off its own best type (scale free); for a
+        # box that took a type the drawing already uses (TYPE_USE_COST), how near that was to not paying.
         fi = np.flatnonzero(free)
         alt = cost[:, fi, :].copy()
-        alt[:, np.arange(len(fi)), t_idx[fi]] = np.inf
+        alt[:, np.arange(len(fi)), t0[fi]] = np.inf
         alt_best = alt.min(axis=2)  # (G, F)
         forced = total[:, None] - best_free + alt_best
-        margin = np.maximum(0.0, forced.min(axis=0) - best_cost)
+        margin = np.maximum(0.0, forced.min(axis=0) - best_own)
+        moved = t_idx[fi] != t0[fi]
+        extra = c[fi, t_idx[fi]] - c[fi, t0[fi]]  # what the shared type costs the box over its own
+        margin = np.where(moved, np.maximum(0.0, TYPE_USE_COST - extra), margin)
         conf[fi] = 1.0 - np.exp(-margin)
     mode = "given" if not free.any() else "shape"
-    return TypeFit([names[i] for i in t_idx], conf, float(np.exp(uu)), mode, best_cost, ~free)
+    warnings = _scale_warning(u, total, cost, free, t_idx, uu, best_own, names)
+    return TypeFit([names[i] for i in t_idx], conf, float(np.exp(uu)), mode, best_cost, ~free, warnings)
+
+
+def _scale_warning(u, total, cost, free, t_idx, uu, best_own, names) -> list[str]:
+    """A warning where a clearly different scale reads the free boxes about as well (SCALE_AMBIGUOUS)."""
+    if not free.any() or len(u) < 3:
+        return []
+    inner = (total[1:-1] <= total[:-2]) & (total[1:-1] <= total[2:])
+    minima = np.flatnonzero(inner) + 1
+    minima = [m for m in minima if abs(u[m] - uu) >= SCALE_SEPARATION and total[m] - best_own <= SCALE_AMBIGUOUS]
+    for m in sorted(minima, key=lambda m: total[m]):
+        alt = cost[m].argmin(axis=1)
+        changed = np.flatnonzero(free & (alt != t_idx))
+        if not len(changed):
+            continue
+        pairs = Counter((names[t_idx[i]], names[alt[i]]) for i in changed)
+        what = ", ".join(f"{k} x {a} -> {b}" if k > 1 else f"{a} -> {b}" for (a, b), k in sorted(pairs.items()))
+        ratio = float(np.exp(u[m] - uu))
+        size = f"{ratio:.2g} times larger" if ratio > 1 else f"{1 / ratio:.2g} times smaller"
+        return [f"the blocks' sizes fit two scales about as well: read {size}, these blocks would be other "
+                f"types ({what}); kept at the better fit with low "
+                f"confidence (a block of another shape, or one drawn in its type's colour, would settle it)"]
+    return []
+
+
+def _choose(c: np.ndarray, free: np.ndarray, kidx: np.ndarray) -> np.ndarray:
+    """Types at one scale from the (N, T) costs ``c``: each free box its cheapest, then, while it lowers the
+    cost plus TYPE_USE_COST per distinct type, a type used only by free boxes is dropped and its boxes take
+    their cheapest of the types still used. Known boxes keep ``kidx``."""
+    t = np.where(free, c.argmin(axis=1), kidx)
+    rows = np.arange(len(t))
+    keep_used = set(kidx[~free].tolist())
+
+    def total(tt):
+        return float(c[rows, tt].sum()) + TYPE_USE_COST * len(set(tt.tolist()))
+
+    best = total(t)
+    while True:
+        used = sorted(set(t.tolist()))
+        trial = None
+        for drop in used:
+            if drop in keep_used or len(used) < 2:
+                continue
+            others = [k for k in used if k != drop]
+            cand = t.copy()
+            sel = t == drop
+            cand[sel] = np.asarray(others)[c[sel][:, others].argmin(axis=1)]
+            cost = total(cand)
+            if cost < best - 1e-9 and (trial is None or cost < trial[0]):
+                trial = (cost, cand)
+        if trial is None:
+            return t
+        best, t = trial
 
 
 # ----------------------------------------------------------------------------------------------- both
@@ -296,11 +366,12 @@ def assign_types(
         pen = lab_hex(np.median(colours_lab, axis=0))
         near = [library.names[i] for i in np.unique(best[clear])]
         if near:
-            free.warnings = [f"every block is drawn in one pen, {pen}, the colour of {near[0]}, but the blocks' "
-                             "shapes do not fit that type: types read from the blocks' shapes"]
+            pen_warning = (f"every block is drawn in one pen, {pen}, the colour of {near[0]}, but the blocks' "
+                           "shapes do not fit that type: types read from the blocks' shapes")
         else:
-            free.warnings = [f"every block is drawn in {pen}, the colour of no block type: types read from the "
-                             "blocks' shapes"]
+            pen_warning = (f"every block is drawn in {pen}, the colour of no block type: types read from the "
+                           "blocks' shapes")
+        free.warnings = [pen_warning, *free.warnings]
         return free
     return _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, library, where, box_names)
 
@@ -345,7 +416,7 @@ def _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, li
     for i, (_, margin) in switched.items():
         conf[i] = 1.0 - np.exp(-margin / (2 * SWITCH_MARGIN))
     mode = "colour" if labelled.all() else "mixed"
-    return TypeFit(fit.types, conf, fit.scale, mode, fit.cost, labelled, warnings)
+    return TypeFit(fit.types, conf, fit.scale, mode, fit.cost, labelled, warnings + fit.warnings)
 
 
 def _one_pen(colours_lab: np.ndarray) -> bool:
