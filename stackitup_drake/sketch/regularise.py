@@ -92,8 +92,8 @@ def regularise_front_boxes(drawn: np.ndarray, sizes_xz: np.ndarray, min_height: 
         done.append(int(i))
     # Align, then close side gaps, then align again so blocks follow supports that moved sideways.
     _align_on_supports(drawn, out, supports, snaps, stroke_m, record_kept=False)
-    _close_side_gaps(drawn, out, snaps, stroke_m)
-    _align_on_supports(drawn, out, supports, snaps, stroke_m, record_kept=True)
+    touching = _close_side_gaps(drawn, out, snaps, stroke_m)
+    _align_on_supports(drawn, out, supports, snaps, stroke_m, record_kept=True, keep=touching)
     return out
 
 
@@ -113,11 +113,12 @@ def _overlap(a0: float, a1: float, b0: float, b1: float) -> float:
 
 
 def _align_on_supports(drawn: np.ndarray, out: np.ndarray, supports: list[list[int]], snaps: list[dict],
-                       stroke_m: float, record_kept: bool) -> None:
+                       stroke_m: float, record_kept: bool, keep: set[int] = frozenset()) -> None:
     """A block resting on others takes the edge or centre of its main support that the drawing lines up
-    within its noise; an offset the paper's classifiers would still call aligned is recorded as kept."""
+    within its noise; an offset the paper's classifiers would still call aligned is recorded as kept. Blocks
+    in ``keep`` (placed against a neighbour) stay where they are."""
     for i in np.argsort(out[:, Z0], kind="stable"):
-        if not supports[i]:
+        if not supports[i] or i in keep:
             continue
         j = max(supports[i], key=lambda s: _overlap(drawn[i, X0], drawn[i, X1], drawn[s, X0], drawn[s, X1]))
         wi, wj = out[i, X1] - out[i, X0], out[j, X1] - out[j, X0]
@@ -153,9 +154,11 @@ def _smaller(a: float, b: float) -> float:
     return a if abs(a) <= abs(b) else b
 
 
-def _close_side_gaps(drawn: np.ndarray, out: np.ndarray, snaps: list[dict], stroke_m: float) -> None:
+def _close_side_gaps(drawn: np.ndarray, out: np.ndarray, snaps: list[dict], stroke_m: float) -> set[int]:
     """Neighbours on one level drawn touching within the drawing's noise are made to touch; overlaps are
-    pushed apart; a small gap drawn on purpose is recorded as kept."""
+    pushed apart; a small gap drawn on purpose is recorded as kept. Returns the blocks placed against a
+    neighbour (both of each touching pair)."""
+    placed: set[int] = set()
     order = np.argsort(out[:, X0], kind="stable")
     for a, i in enumerate(order):
         for j in order[a + 1:]:
@@ -173,9 +176,11 @@ def _close_side_gaps(drawn: np.ndarray, out: np.ndarray, snaps: list[dict], stro
                 if abs(x0 - out[j, X0]) > 1e-12:
                     snaps.append(_record(j, "touches" if touch else "pushed clear of", [i], x0 - out[j, X0]))
                 out[j, X0], out[j, X1] = x0, x0 + w
+                placed.update((int(i), int(j)))
             elif gap < EPS_REL * smaller:
                 snaps.append(_record(j, KEPT_GAP, [i], 0.0))
             break  # only the nearest block to the right on the same level
+    return placed
 
 
 def regularised_sketch_boxes(sketch, library, snaps: list[dict] | None = None) -> np.ndarray:
