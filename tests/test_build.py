@@ -121,6 +121,26 @@ def test_graph_of_a_sketch_leaves_out_alignments_drawn_off_on_purpose(dev_librar
     assert aligned(0.10 * w) == set()
 
 
+def test_a_board_pushed_off_its_base_stays_pushed_off_in_3d(dev_library, tmp_path):
+    from stackitup_drake.grounding.ground import ground_graph
+    from stackitup_drake.relations.graph import graph_from_sketch
+    from stackitup_drake.sketch.reader import read_sketch
+
+    board = dev_library["board"]
+    w, h = board.size[0], board.size[2]
+    path = tmp_path / "pushed.json"  # the top board 10 % of its width to the right: an overhang, on purpose
+    path.write_text(json.dumps({"units": "m", "boxes": [
+        {"box": [-w / 2, 0.0, w / 2, h], "type": "board"},
+        {"box": [-0.4 * w, h, 0.6 * w, 2 * h], "type": "board"},
+    ]}))
+    graph = graph_from_sketch(read_sketch(path, dev_library), dev_library)
+    kinds = {r.type for r in graph.relations}
+    assert "cantilever-with-counterbalance" in kinds and "supported-by-fully" not in kinds
+    got = ground_graph(graph, dev_library, candidates=4, seed=0, faithful=True).structure  # as build grounds
+    x = {b.id: b.position[0] for b in got.blocks}
+    assert x[1] - x[0] == pytest.approx(0.1 * w, abs=0.002)
+
+
 # --- hidden supports ---------------------------------------------------------------------------------
 
 

@@ -402,6 +402,8 @@ def graph_from_sketch(sketch, library) -> RelationGraph:
             continue
         contact = (r.top[0], r.base[0]) if r.is_pattern and len(r.top) == len(r.base) == 1 else pair
         if r.type in _OVERHANG_OF and contact in decided["rests"] and overhangs(*contact):
+            if _OVERHANG_OF[r.type] is None:
+                continue
             r = RelationInstance(_OVERHANG_OF[r.type], r.args, r.base, r.top)
         kept.append(r)
     graph.relations = kept
@@ -410,9 +412,10 @@ def graph_from_sketch(sketch, library) -> RelationGraph:
 
 _ALIGNMENT = {"vertical-aligned-centroid": "centre", "vertical-aligned-left": "left", "vertical-aligned-right": "right"}
 # A top the paper's classifiers call entirely on its base though it sticks out by more than the drawing's
-# noise: partly on it (and the pattern, a cantilever).
+# noise: no full support (whose refinement would pull it in), and the pattern a cantilever. Not
+# supported-by-partially either: its refinement pushes an overhang out past EPS, further than drawn.
 _OVERHANG_OF = {
-    "supported-by-fully": "supported-by-partially",
+    "supported-by-fully": None,
     "single-block-stack": "cantilever-with-counterbalance",
 }
 # The x difference each alignment makes zero, on [x0, z0, x1, z1] boxes.
