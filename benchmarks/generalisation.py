@@ -1,7 +1,7 @@
 """Generalisation: the whole pipeline on fresh material it was never shown (not the development sketches).
 
     python benchmarks/generalisation.py --n 60 --seed 1 --out out/gen1 [--workers 2] [--styles ...]
-        [--sources ...] [--parse-only] [--candidates K] [--no-strict] [--libraries L]
+        [--sources ...] [--parse-only] [--candidates K] [--no-strict] [--libraries L] [--reuse]
 
 Material (stackitup_drake/synth/fresh.py, seeded by --seed): L random block libraries (default: one per 5
 sketches, at least 3; 3-10 types, sides 1-30 cm, aspect ratios up to 15:1, near hues); per sketch one
@@ -408,25 +408,36 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parse-only", action="store_true", help="read the sketches only: detection scores")
     ap.add_argument("--candidates", type=int, help="K candidates per grounding (default: the pipeline's)")
     ap.add_argument("--no-strict", action="store_true", help="skip the strict stability re-check")
+    ap.add_argument("--reuse", action="store_true",
+                    help="score the sketches OUT already holds (its manifest.json and libraries) instead of drawing "
+                         "them again: two versions of the code on the same images")
     args = ap.parse_args(argv)
     if args.n < 1:
         ap.error("--n must be at least 1")
 
     out: Path = args.out
-    (out / "libraries").mkdir(parents=True, exist_ok=True)
-    n_libraries = args.libraries or max(3, math.ceil(args.n / 5))
-    libraries = libraries_for(args.seed, n_libraries)
-    for lib in libraries:
-        (out / "libraries" / f"{lib.name}.json").write_text(json.dumps(lib.to_dict(), indent=1))
-    jobs = plan(args.n, args.seed, args.styles, args.sources, n_libraries)
     started = time.perf_counter()
-    made = _run(make_sketch, [(job, libraries[job["library"]], out) for job in jobs], args.workers, "drawing")
-    broken = [(job, m) for job, m in zip(jobs, made) if isinstance(m, BaseException)]
-    if broken:
-        raise RuntimeError(f"{len(broken)} sketches could not be drawn, e.g. {broken[0][0]}: {broken[0][1]!r}")
-    manifest: list[dict] = made
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
-    by_name = {lib.name: lib.to_dict() for lib in libraries}
+    if args.reuse:
+        if not (out / "manifest.json").is_file():
+            ap.error(f"--reuse: {out / 'manifest.json'} does not exist")
+        manifest: list[dict] = json.loads((out / "manifest.json").read_text())
+        by_name = {p.stem: json.loads(p.read_text()) for p in (out / "libraries").glob("*.json")}
+        n_libraries = len(by_name)
+        args.n = len(manifest)
+    else:
+        (out / "libraries").mkdir(parents=True, exist_ok=True)
+        n_libraries = args.libraries or max(3, math.ceil(args.n / 5))
+        libraries = libraries_for(args.seed, n_libraries)
+        for lib in libraries:
+            (out / "libraries" / f"{lib.name}.json").write_text(json.dumps(lib.to_dict(), indent=1))
+        jobs = plan(args.n, args.seed, args.styles, args.sources, n_libraries)
+        made = _run(make_sketch, [(job, libraries[job["library"]], out) for job in jobs], args.workers, "drawing")
+        broken = [(job, m) for job, m in zip(jobs, made) if isinstance(m, BaseException)]
+        if broken:
+            raise RuntimeError(f"{len(broken)} sketches could not be drawn, e.g. {broken[0][0]}: {broken[0][1]!r}")
+        manifest = made
+        (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
+        by_name = {lib.name: lib.to_dict() for lib in libraries}
     strict = not args.no_strict
     score_jobs = [(e, str(out), by_name[e["library"]], args.parse_only, args.candidates, args.seed, strict)
                   for e in manifest]
