@@ -356,13 +356,13 @@ def assign_types(
         # clearly carries no type.
         free = fit_types(sizes, library)
         if clear.any():
-            known = [library.names[best[i]] if clear[i] else None for i in range(n)]
-            if fit_types(sizes, library, known).cost - free.cost <= max(PEN_COST_MARGIN, PEN_COST_PER_BOX * n):
-                try:
-                    return _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, library,
-                                         where, box_names)
-                except SketchError:
-                    pass  # an outline off every type's colour: the pen reading below
+            try:
+                coloured, colour_cost = _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled,
+                                                      library, where, box_names)
+                if colour_cost - free.cost <= max(PEN_COST_MARGIN, PEN_COST_PER_BOX * n):
+                    return coloured
+            except SketchError:
+                pass  # an outline off every type's colour: the pen reading below
         pen = lab_hex(np.median(colours_lab, axis=0))
         near = [library.names[i] for i in np.unique(best[clear])]
         if near:
@@ -373,13 +373,14 @@ def assign_types(
                            "blocks' shapes")
         free.warnings = [pen_warning, *free.warnings]
         return free
-    return _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, library, where, box_names)
+    return _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, library, where, box_names)[0]
 
 
 def _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, library, where, box_names):
     """The colour reading of assign_types: labelled boxes take their colour's type (a drifted colour its
     clearly nearest, a shape that contradicts the colour the type explaining both), the others their shape's.
-    """
+    Returns the TypeFit and what that reading costs: its shape cost plus the colour cost of each box read
+    as a type other than its colour's (as _colour_and_shape weighs them)."""
     n = len(sizes)
     best = order[:, 0]
     warnings = []
@@ -416,7 +417,10 @@ def _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, li
     for i, (_, margin) in switched.items():
         conf[i] = 1.0 - np.exp(-margin / (2 * SWITCH_MARGIN))
     mode = "colour" if labelled.all() else "mixed"
-    return TypeFit(fit.types, conf, fit.scale, mode, fit.cost, labelled, warnings + fit.warnings)
+    colour_cost = sum(((d[i, library.names.index(t)] - dbest[i]) / COLOUR_SIGMA) ** 2
+                      for i, (t, _) in switched.items())
+    return (TypeFit(fit.types, conf, fit.scale, mode, fit.cost, labelled, warnings + fit.warnings),
+            fit.cost + colour_cost)
 
 
 def _one_pen(colours_lab: np.ndarray) -> bool:
