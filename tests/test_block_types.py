@@ -114,3 +114,36 @@ def test_a_pen_clearly_of_one_types_colour_drawing_other_shapes_is_a_pen():
     fit = assign_types(sizes, colours, lib)
     assert fit.mode == "shape" and fit.types == ["plank1"] + ["brick2"] * 8
     assert "one pen" in fit.warnings[0]
+
+
+# Trilithons drawn with dried-out whiteboard markers (as read from a generated whiteboard photo): every outline
+# is the type's sRGB colour c seen as about 0.67 c + 91, so the blue posts land nearer a lighter blue bar's
+# colour than their own and the red-brown slabs between the slab and a pink plank.
+TRILITHON_LIB = BlockLibrary.from_dict({"name": "faded", "units": "m", "types": {
+    "cube1": {"size": [0.017, 0.017, 0.017], "color": "#b26ec5", "mass": 0.01},
+    "bar2": {"size": [0.208, 0.019, 0.027], "color": "#00b7ff", "mass": 0.1},
+    "slab1": {"size": [0.087, 0.019, 0.021], "color": "#a0454d", "mass": 0.05},
+    "column1": {"size": [0.038, 0.019, 0.173], "color": "#cd3011", "mass": 0.1},
+    "post1": {"size": [0.013, 0.019, 0.105], "color": "#006ad0", "mass": 0.03},
+    "plank1": {"size": [0.177, 0.019, 0.014], "color": "#ff87b5", "mass": 0.05},
+}})
+TRILITHON_SIZES = np.array([[266, 57], [262, 64], [250, 61], [37, 333], [33, 325], [28, 327], [36, 322], [36, 319],
+                            [31, 295], [29, 330], [29, 331]], float)
+TRILITHON_COLOURS = np.array([[75.5, 14.3, 4.7], [61.7, 24.6, 7.0], [64.1, 21.7, 8.2], [65.4, -2.0, -39.9],
+                              [64.4, -2.9, -40.1], [64.7, -4.7, -38.9], [63.9, -2.6, -39.5], [64.7, -4.0, -37.9],
+                              [63.3, -2.3, -40.7], [65.1, -3.2, -34.3], [65.0, -4.0, -38.0]])
+
+
+def test_faded_outlines_are_read_against_faded_type_colours():
+    fit = assign_types(TRILITHON_SIZES, TRILITHON_COLOURS, TRILITHON_LIB)
+    assert fit.types == ["slab1"] * 3 + ["post1"] * 8
+    assert "faded" in fit.warnings[0]
+
+
+def test_outlines_in_their_types_colours_are_not_faded():
+    """The same drawing in the types' own colours (a little noise): read as drawn, no fade warning."""
+    truth = ["slab1"] * 3 + ["post1"] * 8
+    colours = hex_to_lab([TRILITHON_LIB[t].color for t in truth]) + _pen([0, 0, 0], len(truth), 3, (3.0, 2.0, 2.0))
+    fit = assign_types(TRILITHON_SIZES, colours, TRILITHON_LIB)
+    assert fit.types == truth and fit.mode == "colour"
+    assert not any("faded" in w for w in fit.warnings)

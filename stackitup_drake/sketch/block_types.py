@@ -4,7 +4,9 @@ Two sources of evidence, combined per sketch:
 
 * **Colour.** A box outlined in a library type's colour is that type. Colours are compared in CIE Lab with
   CIEDE2000, lightness down-weighted (k_L = 2) because a marker reads lighter or darker in a photo than its
-  nominal colour while its hue holds.
+  nominal colour while its hue holds. A sketch whose outlines are all washed out alike (dried-out whiteboard
+  markers, a low-contrast photo) is read against its types' colours faded by one fitted s * rgb + b, where that
+  explains the outlines and their shapes clearly better (see FADE_*).
 * **Shape.** With one global scale s (metres per pixel), a box of w x h pixels should measure the type's
   [size[0], size[2]] (the front view shows width and height; depth is unseen). The fit minimises a robust
   (Cauchy) cost of the log-size errors over s and the types jointly: for a fixed s each box simply takes its
@@ -78,6 +80,24 @@ TYPE_USE_COST = 0.5
 # of several sizes, planks 1.4 times each other) drawn with nothing else gives such sketches: no shape fit can
 # tell them apart, so the reader says so.
 SCALE_SEPARATION, SCALE_AMBIGUOUS = 2 * SIGMA_LOG, 1.0
+# Faded outlines (a dried-out whiteboard marker, a washed-out photo): every outline of a sketch can be lighter
+# and less saturated than its type's colour in the same way, each type's sRGB colour c seen as s * c + b (mixed
+# with the board and squeezed by the exposure: one s and one b for the whole sketch). The fade is fitted to the
+# chromatic outlines (at least FADE_MIN_BOXES, more than its two parameters) over a grid, s from FADE_S_MIN
+# (a colour two-thirds washed out) to 1 and b up to FADE_B_MAX, white staying about white (s * 255 + b at most
+# FADE_WHITE_MAX * 255). The faded reading replaces the colours as drawn only where its cost (the reading's shape
+# and switching cost plus the Cauchy colour cost of each labelled box at its type) is lower by FADE_COST: two
+# parameters fitted cost about 2 log(N) nats by BIC for N of 5-20 outlines, and 3 keeps a sketch whose colours
+# already read well as drawn.
+FADE_S_MIN, FADE_S_STEP = 0.3, 0.025
+FADE_B_MAX, FADE_B_STEP = 180.0, 5.0
+FADE_WHITE_MAX = 1.1
+FADE_MIN_BOXES = 3
+FADE_COST = 3.0
+# ... and only where the fade explains the outlines: their median CIEDE2000 distance to their types' faded colours
+# at most COLOUR_SIGMA, the spread of an outline drawn in its type's own colour (faded whiteboard sketches read
+# within 2 of it; colours no type has, which a fade only brings within ~17 of some type, stay refused).
+FADE_FIT_MAX = COLOUR_SIGMA
 
 
 @dataclass
@@ -373,7 +393,81 @@ def assign_types(
                            "blocks' shapes")
         free.warnings = [pen_warning, *free.warnings]
         return free
-    return _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, library, where, box_names)[0]
+    return _read_faded(sizes, colours_lab, d, neutral, labelled, library, where, box_names)
+
+
+def _read_faded(sizes, colours_lab, d, neutral, labelled, library, where, box_names) -> TypeFit:
+    """The colour reading, as drawn or with the sketch's outline colours faded (see FADE_*): the faded reading
+    is taken when it explains colours and shapes together clearly better (by FADE_COST) than the colours as
+    drawn, or reads a sketch the colours as drawn refuse; it says so in a warning."""
+    n = len(sizes)
+
+    def reading(dd):
+        order = np.argsort(dd, axis=1)
+        db = dd[np.arange(n), order[:, 0]]
+        dd2 = dd[np.arange(n), order[:, 1]] if len(library) > 1 else np.full(n, np.inf)
+        fit, cost = _read_colours(sizes, colours_lab, dd, order, db, dd2, neutral, labelled, library, where,
+                                  box_names)
+        chosen = np.array([library.names.index(t) for t in fit.types])
+        at_type = dd[np.arange(n), chosen][labelled]
+        return fit, cost + float(_rho(at_type / COLOUR_SIGMA).sum()), float(np.median(at_type))
+
+    try:
+        plain, plain_cost, _ = reading(d)
+        refusal = None
+    except SketchError as exc:
+        plain, plain_cost, refusal = None, np.inf, exc
+    fade = _fit_fade(colours_lab[labelled & ~neutral], library)
+    if fade is not None:
+        s, b, d_faded = fade[0], fade[1], colour_distances_faded(colours_lab, library, *fade)
+        try:
+            faded, faded_cost, faded_median = reading(d_faded)
+        except SketchError:
+            faded = None
+        if (faded is not None and faded_median <= FADE_FIT_MAX and faded_cost + FADE_COST < plain_cost
+                and faded.types != (plain.types if plain else None)):
+            faded.warnings = [f"the outline colours look faded (each type's colour as if {100 * (1 - s):.0f} % "
+                              f"washed towards grey {min(255, b / max(1e-6, 1 - s)):.0f}: a dried-out marker, a "
+                              "low-contrast photo); types read against the faded colours", *faded.warnings]
+            return faded
+    if refusal is not None:
+        raise refusal
+    return plain
+
+
+def _faded_library(library: BlockLibrary, s: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(..., T, 3) Lab of the library's colours faded to s * rgb + b (sRGB 0..255, s and b broadcast)."""
+    rgb = np.array([[int(t.color[i : i + 2], 16) for i in (1, 3, 5)] for t in library], np.float32)
+    s, b = np.asarray(s, np.float32), np.asarray(b, np.float32)
+    out = np.clip(s[..., None, None] * rgb + b[..., None, None], 0.0, 255.0) / 255.0
+    shape = out.shape
+    lab = cv2.cvtColor(out.reshape(1, -1, 3)[:, :, ::-1].copy(), cv2.COLOR_BGR2Lab)
+    return lab.reshape(shape).astype(float)
+
+
+def colour_distances_faded(colours_lab: np.ndarray, library: BlockLibrary, s: float, b: float) -> np.ndarray:
+    """(N, T) CIEDE2000 distances from outline colours to the library's colours faded by (s, b)."""
+    lib = _faded_library(library, np.array(s), np.array(b))
+    return ciede2000(np.asarray(colours_lab, float)[:, None, :], lib[None, :, :])
+
+
+def _fit_fade(colours_lab: np.ndarray, library: BlockLibrary) -> tuple[float, float] | None:
+    """The fade (s, b) over the FADE_* grid that brings the chromatic outlines nearest their nearest types
+    (Cauchy cost of the CIEDE2000 distance, COLOUR_SIGMA), or None: too few outlines, or no fade better than
+    none."""
+    if len(colours_lab) < FADE_MIN_BOXES:
+        return None
+    s, b = np.meshgrid(np.arange(FADE_S_MIN, 1.0 + 1e-9, FADE_S_STEP), np.arange(0.0, FADE_B_MAX + 1e-9,
+                                                                                  FADE_B_STEP), indexing="ij")
+    ok = s * 255.0 + b <= 255.0 * FADE_WHITE_MAX
+    s, b = s[ok], b[ok]
+    lib = _faded_library(library, s, b)  # (G, T, 3)
+    dist = ciede2000(np.asarray(colours_lab, float)[None, :, None, :], lib[:, None, :, :])  # (G, N, T)
+    cost = _rho(dist.min(axis=2) / COLOUR_SIGMA).sum(axis=1)
+    g = int(np.argmin(cost))
+    if s[g] == 1.0 and b[g] == 0.0:
+        return None
+    return float(s[g]), float(b[g])
 
 
 def _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, library, where, box_names):
