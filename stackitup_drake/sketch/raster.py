@@ -90,6 +90,11 @@ MIN_RULE_PIXELS = 10  # ink pixels a rule needs for its level and colour to be m
 RULE_FAINT_PERCENTILE = 25  # a rule's own level and colour: its faintest quarter (block ink on it is stronger)
 LONE_RULE_MAX_REL = 0.6  # a lone vertical line fainter than this fraction of the drawing's ink is a margin rule
 RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL = 0.05, 0.5  # ink above the rule's level by more is drawn on it
+# A rule's stretch whose drawn-over dashes (ink stronger or of another colour than the rule) cover this share of a window
+# of RULE_OVERDRAWN_STROKES stroke widths (at least RULE_OVERDRAWN_MIN_PX) is a block edge along the line; a
+# stroke crossing the line keeps about one stroke width of a window, far less.
+RULE_OVERDRAWN_STROKES, RULE_OVERDRAWN_MIN_PX, RULE_OVERDRAWN_SHARE = 10.0, 15, 0.3
+RULE_ALONG_SHARE = 0.6  # a dash along the rule covers under this share of the rule's band across (a crossing stroke all of it)
 RULE_COLOUR_TOL = 0.12  # ink whose colour differs from the rule's by more (per channel, 0..1) is drawn on it
 
 # ---- holes (block interiors)
@@ -507,6 +512,20 @@ def remove_ruled_lines(ink: Ink, norm: np.ndarray, by_colour: bool = False) -> t
             else:
                 same = ((t[rows] <= rule_level + max(RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL * rule_level))
                         & (d <= RULE_COLOUR_TOL))
+            # A block edge drawn along a rule survives only where it is stronger than the rule: in dashes.
+            # Where such dashes are dense along the rule, the whole stretch is the drawn edge. (Not on the
+            # colour pass: a major line's own strength and colour vary along it.)
+            if by_colour:
+                m[rows][same & (m[rows] > 0)] = 0
+                removed += 1
+                continue
+            drawn_on = ((m[rows] > 0) & ~same).sum(axis=0)
+            # (a stroke crossing the rule covers the band across; one along it, a stroke width of it)
+            kept = ((drawn_on > 0) & (drawn_on < RULE_ALONG_SHARE * (rows.stop - rows.start))).astype(np.uint8)[None]
+            win = int(max(RULE_OVERDRAWN_MIN_PX, RULE_OVERDRAWN_STROKES * ink.sw)) | 1
+            dense = cv2.blur(kept.astype(np.float32), (win, 1)) >= RULE_OVERDRAWN_SHARE
+            between = cv2.morphologyEx(kept, cv2.MORPH_CLOSE, np.ones((1, win), np.uint8)) > 0  # not past the ends
+            same[:, (dense & between)[0]] = False
             m[rows][same & (m[rows] > 0)] = 0
             removed += 1
         out = m if axis == 0 else np.ascontiguousarray(m.T)
