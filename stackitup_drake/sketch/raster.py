@@ -512,24 +512,25 @@ def remove_ruled_lines(ink: Ink, norm: np.ndarray, by_colour: bool = False) -> t
             else:
                 same = ((t[rows] <= rule_level + max(RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL * rule_level))
                         & (d <= RULE_COLOUR_TOL))
-            # A block edge drawn along a rule survives only where it is stronger than the rule: in dashes.
-            # Where such dashes are dense along the rule, the whole stretch is the drawn edge. (Not on the
-            # colour pass: a major line's own strength and colour vary along it.)
-            if by_colour:
-                m[rows][same & (m[rows] > 0)] = 0
-                removed += 1
-                continue
-            drawn_on = ((m[rows] > 0) & ~same).sum(axis=0)
-            # (a stroke crossing the rule covers the band across; one along it, a stroke width of it)
-            kept = ((drawn_on > 0) & (drawn_on < RULE_ALONG_SHARE * (rows.stop - rows.start))).astype(np.uint8)[None]
-            win = int(max(RULE_OVERDRAWN_MIN_PX, RULE_OVERDRAWN_STROKES * ink.sw)) | 1
-            dense = cv2.blur(kept.astype(np.float32), (win, 1)) >= RULE_OVERDRAWN_SHARE
-            between = cv2.morphologyEx(kept, cv2.MORPH_CLOSE, np.ones((1, win), np.uint8)) > 0  # not past the ends
-            same[:, (dense & between)[0]] = False
+            if not by_colour:  # (the colour pass: a major line's own strength and colour vary along it)
+                same[:, _drawn_along(m[rows] > 0, same, ink.sw)] = False
             m[rows][same & (m[rows] > 0)] = 0
             removed += 1
         out = m if axis == 0 else np.ascontiguousarray(m.T)
     return out, removed
+
+
+def _drawn_along(on: np.ndarray, rule: np.ndarray, sw: float) -> np.ndarray:
+    """Positions along a rule (``on``: ink in its band, rows across it; ``rule``: what the rule's removal would
+    take) where a block edge is drawn along it: it survives the removal only where stronger than the rule, in
+    dashes; where they are dense, the stretch between them is the drawn edge. A stroke crossing the rule covers
+    the band across; one along it, a stroke width of it."""
+    drawn_on = (on & ~rule).sum(axis=0)
+    kept = ((drawn_on > 0) & (drawn_on < RULE_ALONG_SHARE * on.shape[0])).astype(np.uint8)[None]
+    win = int(max(RULE_OVERDRAWN_MIN_PX, RULE_OVERDRAWN_STROKES * sw)) | 1
+    dense = cv2.blur(kept.astype(np.float32), (win, 1)) >= RULE_OVERDRAWN_SHARE
+    between = cv2.morphologyEx(kept, cv2.MORPH_CLOSE, np.ones((1, win), np.uint8)) > 0  # not past the ends
+    return (dense & between)[0]
 
 
 # ----------------------------------------------------------------------------------------------- holes
