@@ -62,3 +62,43 @@ def test_a_sloppy_sketch_is_not_taken_for_a_filled_one(tmp_path, library_index, 
     assert not detect_boxes(path).filled
     matched, _ = _scores(path, lib, truth)
     assert matched >= least
+
+
+def test_a_plank_cut_by_the_block_on_it_is_read_whole(tmp_path):
+    """Sketch 059 (an arch): the brick on the lintel plank is drawn over it, its sides overshooting down
+    through the plank, which falls into four pieces; the thin end pieces lie along the columns and were flagged
+    as strips and dropped, the middle ones kept as blocks of the wrong size (before: 5 of 6 blocks read, 3
+    extra). Each piece misfits the type its colour names, their union fits it: one plank."""
+    lib, path, truth, _ = _draw(tmp_path, 21, 449346218, "arch", "sloppy", "plain", -6.166, 531, 3, label=True,
+                                arrows=True, dimensions=True)
+    matched, found = _scores(path, lib, truth)
+    assert matched == found == len(truth)
+
+
+
+@pytest.mark.parametrize("mode", ["colour", "shape"])
+def test_pieces_flagged_as_strips_join_their_plank(mode):
+    """The default library's 'long' plank (240 x 20 mm, at 1 mm/px) in three pieces end to end, two of them
+    flagged as strips (thin, along blocks) and dropped, plus a bar elsewhere. In a colour reading each piece's
+    misfit is judged against the type its colour names (the plank: off by a factor 3), so the pieces join, even
+    when all of them were strips; read by shape, an 80 x 20 px piece is within 0.41 (log) of the 'bar', no
+    evidence that the pieces are one block, and they stay as they are."""
+    from stackitup_drake.blocks import BlockLibrary
+    from stackitup_drake.sketch.block_types import TypeFit, hex_to_lab
+    from stackitup_drake.sketch.reader import _merge_pieces
+
+    lib = BlockLibrary.default()
+    colour = {t.name: t.color for t in lib}
+    boxes = np.array([[0, 0, 80, 20], [80, 0, 160, 21], [160, 1, 240, 20], [400, 0, 520, 30]], float)
+    colours = hex_to_lab([colour["long"]] * 3 + [colour["bar"]])
+    fit = TypeFit(["long"] * 3 + ["bar"], np.ones(4), 0.001, mode)
+    strokes = np.full(4, 3.0)
+    for keep in ([True, False, False, True], [False, False, False, True]):
+        keep = np.array(keep)
+        merged = _merge_pieces(boxes, keep, strokes, fit, lib, spare=~keep, colours=colours)
+        if mode == "shape":
+            assert merged is None
+            continue
+        out, kept = merged
+        assert kept.tolist() == [True, False, False, True]
+        assert np.allclose(out[0], [0, 0, 240, 21]) and np.allclose(out[3], boxes[3])

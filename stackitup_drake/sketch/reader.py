@@ -109,8 +109,10 @@ def _from_raster(r: RasterResult, path: Path, library: BlockLibrary) -> SketchRe
         keep[np.flatnonzero(strip)[errors.min(axis=1) <= fits]] = True
         if keep.sum() > (~strip).sum():
             fit = _assign(boxes[keep], colours[keep], library, path)
-    # A thin block crossed by other blocks' overshooting edges falls into pieces that fit no type.
-    merged = _merge_pieces(boxes, keep, np.array([b.stroke_px for b in r.boxes]), fit, library)
+    # A thin block crossed by other blocks' overshooting edges falls into pieces that fit no type; being thin and
+    # lying along blocks, some of the pieces were flagged as strips and dropped above, and take part again.
+    merged = _merge_pieces(boxes, keep, np.array([b.stroke_px for b in r.boxes]), fit, library,
+                           spare=strip & ~keep, colours=colours)
     if merged is not None:
         boxes, keep = merged
         fit = _assign(boxes[keep], colours[keep], library, path)
@@ -126,16 +128,27 @@ def _from_raster(r: RasterResult, path: Path, library: BlockLibrary) -> SketchRe
 
 
 def _merge_pieces(boxes: np.ndarray, keep: np.ndarray, strokes: np.ndarray, fit: TypeFit,
-                  library: BlockLibrary) -> tuple[np.ndarray, np.ndarray] | None:
+                  library: BlockLibrary, spare: np.ndarray | None = None,
+                  colours: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
     """Join runs of touching, aligned boxes (end to end along x or y) that fit no type one by one but whose
-    union fits one: a plank cut into pieces by the edges of the blocks around it. Returns new (boxes, keep)
-    (the union replaces the first piece; the others are dropped) or None if nothing was joined."""
-    idx = np.flatnonzero(keep)
-    if len(idx) < 2:
+    union fits one: a plank cut into pieces by the edges of the blocks around it. The pieces are the kept boxes
+    and the ``spare`` ones (strips that fit no type alone). In a colour reading they all name one type by their
+    colour, misfit that type one by one, and the union fits it; read by shape alone, at least one of them is a
+    kept box (a run of strips alone may be edges traced twice along a row of blocks, which nothing tells from a
+    plank there). Returns new (boxes, keep) (the union replaces the first piece, kept; the others are dropped)
+    or None if nothing was joined."""
+    spare = np.zeros(len(boxes), bool) if spare is None else spare
+    idx = np.flatnonzero(keep | spare)
+    if len(idx) < 2 or not keep.any():
         return None
     b = boxes[idx]
     tol = EDGE_TOL_STROKES * float(np.median(strokes[idx])) + EDGE_TOL_PX  # two edges this close are one line
-    err = size_errors(_wh(b), library, fit.scale).min(axis=1)
+    errors = size_errors(_wh(b), library, fit.scale)
+    err = errors.min(axis=1)
+    named = None  # the type each piece's colour names (colour readings only: in a mixed one a colour may be a pen)
+    if fit.mode == "colour" and colours is not None:
+        named = colour_distances(colours[idx], library).argmin(axis=1)
+        err = errors[np.arange(len(idx)), named]
     boxes, keep = boxes.copy(), keep.copy()
     changed = False
     for lo, hi, plo, phi in ((0, 2, 1, 3), (1, 3, 0, 2)):
@@ -152,12 +165,17 @@ def _merge_pieces(boxes: np.ndarray, keep: np.ndarray, strokes: np.ndarray, fit:
                 if not nxt:
                     break
                 run.append(int(nxt[0]))
-            if len(run) < 2:
-                continue
+            if len(run) < 2 or (named is None and not keep[idx[run]].any()):
+                continue  # by shape alone, strips alone do not make a block
             union = np.array([b[run, 0].min(), b[run, 1].min(), b[run, 2].max(), b[run, 3].max()])
-            e_union = size_errors(_wh(union[None]), library, fit.scale).min()
-            if e_union <= _STRIP_FITS and err[run].min() > _PIECE_MISFIT:
+            e_types = size_errors(_wh(union[None]), library, fit.scale)[0]
+            if named is not None:
+                if len(set(named[run].tolist())) > 1:
+                    continue
+                e_types = e_types[[named[run[0]]]]
+            if e_types.min() <= _STRIP_FITS and err[run].min() > _PIECE_MISFIT:
                 boxes[idx[run[0]]] = union
+                keep[idx[run[0]]] = True
                 keep[idx[run[1:]]] = False
                 used.update(run)
                 changed = True
