@@ -63,6 +63,10 @@ COLOUR_CONF_MARGIN, COLOUR_CONF_FREE, COLOUR_CONF_DECAY = 8.0, 10.0, 20.0
 # One colour on every box reads as a coloured pen (shape mode) when the free shape fit is cheaper than that
 # one type by more than this: 2 cost units, or half a unit per box for larger sketches.
 PEN_COST_MARGIN, PEN_COST_PER_BOX = 2.0, 0.5
+# One pen with strays (see _pen_strays): at most PEN_STRAYS_MAX boxes, and at most PEN_STRAY_SHARE of the boxes
+# by count and by area, of another colour naming no type clearly, beside at least PEN_MIN_BOXES of the pen's;
+# a fifth is a minority no reading of the pen's boxes should hang on (one stray among 5, two among 10).
+PEN_STRAYS_MAX, PEN_STRAY_SHARE, PEN_MIN_BOXES = 2, 0.2, 4
 # Scale search: a grid over log-scale in steps of a tenth of SIGMA_LOG (fine against the cost's width),
 # padded by three SIGMA_LOG past the implied scales; then at most REFINE_ROUNDS IRLS rounds, until the
 # log-scale moves by less than REFINE_TOL.
@@ -343,9 +347,9 @@ def assign_types(
     type is clearly nearest (with a warning); a chromatic outline far from every library colour, or about
     as near two of them, is an error. A labelled box whose shape contradicts its colour's type takes the
     type that explains colour and shape best, or keeps its colour's type with a low confidence and a
-    warning. A sketch whose outlines are all about one colour (see _one_pen) is read as drawn with one pen
-    (shape mode, with a warning) unless that colour, as the label of the boxes near a type's colour, fits
-    their shapes about as well as the free shape fit (PEN_COST_MARGIN).
+    warning. A sketch whose outlines are all about one colour, but for a few strays (see _pen_strays), is
+    read as drawn with one pen (shape mode, with a warning) unless that colour, as the label of the boxes
+    near a type's colour, fits their shapes about as well as the free shape fit (PEN_COST_MARGIN).
     """
     sizes = np.asarray(sizes, float).reshape(-1, 2)
     n = len(sizes)
@@ -368,38 +372,49 @@ def assign_types(
         return fit_types(sizes, library)
     # Outlines whose colour clearly names a type: a match, with the runner-up clearly further.
     clear = labelled & (dbest <= COLOUR_MATCH_MAX) & (d2 - dbest >= COLOUR_CLEAR_MARGIN)
-    if n >= 2 and _one_pen(colours_lab) and len(set(best[clear])) <= 1:
+    strays = _pen_strays(colours_lab, sizes, clear)
+    if n >= 2 and strays is not None and len(set(best[clear & ~strays])) <= 1:
         # Every outline in about one colour, clearly naming at most one type (outlines that clearly name two
         # types are labels): a pen (dark ink with a tint, a blue ballpoint, a whiteboard marker), unless
         # that colour, as the label of the boxes it clearly names, explains their shapes about as well as
         # the free shape fit (a sketch of one type drawn in its colour). A pen colour that names no type
-        # clearly carries no type.
+        # clearly carries no type. A few strays in other colours (see _pen_strays) leave a pen a pen; a stray
+        # that labels a type by a drifted colour keeps that label where the colour reading is as cheap.
         free = fit_types(sizes, library)
-        if clear.any():
+        if clear.any() or (strays & labelled).any():
             try:
-                coloured, colour_cost = _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled,
-                                                      library, where, box_names)
+                if strays.any():  # not quite one colour: the colour reading as any other, a fade included
+                    coloured, colour_cost = _read_faded(sizes, colours_lab, d, neutral, labelled, library, where,
+                                                        box_names)
+                else:
+                    coloured, colour_cost = _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral,
+                                                          labelled, library, where, box_names)
                 if colour_cost - free.cost <= max(PEN_COST_MARGIN, PEN_COST_PER_BOX * n):
                     return coloured
             except SketchError:
                 pass  # an outline off every type's colour: the pen reading below
-        pen = lab_hex(np.median(colours_lab, axis=0))
-        near = [library.names[i] for i in np.unique(best[clear])]
+        pen = lab_hex(np.median(colours_lab[~strays], axis=0))
+        near = [library.names[i] for i in np.unique(best[clear & ~strays])]
         if near:
             pen_warning = (f"every block is drawn in one pen, {pen}, the colour of {near[0]}, but the blocks' "
                            "shapes do not fit that type: types read from the blocks' shapes")
         else:
             pen_warning = (f"every block is drawn in {pen}, the colour of no block type: types read from the "
                            "blocks' shapes")
+        if strays.any():
+            pen_warning = pen_warning.replace("every block is", f"every block but {int(strays.sum())} is", 1)
+            pen_warning += ("; " + ", ".join(box_names[i] for i in np.flatnonzero(strays))
+                            + " in another colour naming no type clearly (a stray mark, a ruled line?) read the same way")
         free.warnings = [pen_warning, *free.warnings]
         return free
-    return _read_faded(sizes, colours_lab, d, neutral, labelled, library, where, box_names)
+    return _read_faded(sizes, colours_lab, d, neutral, labelled, library, where, box_names)[0]
 
 
-def _read_faded(sizes, colours_lab, d, neutral, labelled, library, where, box_names) -> TypeFit:
+def _read_faded(sizes, colours_lab, d, neutral, labelled, library, where, box_names):
     """The colour reading, as drawn or with the sketch's outline colours faded (see FADE_*): the faded reading
     is taken when it explains colours and shapes together clearly better (by FADE_COST) than the colours as
-    drawn, or reads a sketch the colours as drawn refuse; it says so in a warning."""
+    drawn, or reads a sketch the colours as drawn refuse; it says so in a warning. Returns the TypeFit and its
+    shape and switching cost (as _read_colours)."""
     n = len(sizes)
 
     def reading(dd):
@@ -410,10 +425,10 @@ def _read_faded(sizes, colours_lab, d, neutral, labelled, library, where, box_na
                                   box_names)
         chosen = np.array([library.names.index(t) for t in fit.types])
         at_type = dd[np.arange(n), chosen][labelled]
-        return fit, cost + float(_rho(at_type / COLOUR_SIGMA).sum()), float(np.median(at_type))
+        return fit, cost + float(_rho(at_type / COLOUR_SIGMA).sum()), float(np.median(at_type)), cost
 
     try:
-        plain, plain_cost, _ = reading(d)
+        plain, plain_cost, _, plain_shape = reading(d)
         refusal = None
     except SketchError as exc:
         plain, plain_cost, refusal = None, np.inf, exc
@@ -421,7 +436,7 @@ def _read_faded(sizes, colours_lab, d, neutral, labelled, library, where, box_na
     if fade is not None:
         s, b, d_faded = fade[0], fade[1], colour_distances_faded(colours_lab, library, *fade)
         try:
-            faded, faded_cost, faded_median = reading(d_faded)
+            faded, faded_cost, faded_median, faded_shape = reading(d_faded)
         except SketchError:
             faded = None
         if (faded is not None and faded_median <= FADE_FIT_MAX and faded_cost + FADE_COST < plain_cost
@@ -429,10 +444,10 @@ def _read_faded(sizes, colours_lab, d, neutral, labelled, library, where, box_na
             faded.warnings = [f"the outline colours look faded (each type's colour as if {100 * (1 - s):.0f} % "
                               f"washed towards grey {min(255, b / max(1e-6, 1 - s)):.0f}: a dried-out marker, a "
                               "low-contrast photo); types read against the faded colours", *faded.warnings]
-            return faded
+            return faded, faded_shape
     if refusal is not None:
         raise refusal
-    return plain
+    return plain, plain_shape
 
 
 def _faded_library(library: BlockLibrary, s: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -517,9 +532,23 @@ def _read_colours(sizes, colours_lab, d, order, dbest, d2, neutral, labelled, li
             fit.cost + colour_cost)
 
 
-def _one_pen(colours_lab: np.ndarray) -> bool:
-    """Whether the outlines are all one colour: each within COLOUR_MATCH_MAX of their median."""
-    return bool((ciede2000(colours_lab, np.median(colours_lab, axis=0)[None]) <= COLOUR_MATCH_MAX).all())
+def _pen_strays(colours_lab: np.ndarray, sizes: np.ndarray, clear: np.ndarray) -> np.ndarray | None:
+    """Whether the outlines are one pen but for a few strays: None if not, else which boxes are the strays.
+
+    The pen is the outlines within COLOUR_MATCH_MAX of the median colour (all of them: one pen).
+    Outlines off that colour are strays (a pale box closed by ruled lines, a mark in another pen) when they
+    are a small minority both by count and by area (PEN_STRAY_SHARE, at most PEN_STRAYS_MAX), the pen draws
+    at least PEN_MIN_BOXES, and no stray's colour clearly names a type (a box drawn in a type's colour among
+    ink boxes is a label: a mixed sketch)."""
+    colours_lab = np.asarray(colours_lab, float)
+    off = ciede2000(colours_lab, np.median(colours_lab, axis=0)[None]) > COLOUR_MATCH_MAX
+    if not off.any():
+        return off
+    area = np.prod(np.asarray(sizes, float), axis=1)
+    if (off.sum() > min(PEN_STRAYS_MAX, PEN_STRAY_SHARE * len(off)) or (~off).sum() < PEN_MIN_BOXES
+            or area[off].sum() > PEN_STRAY_SHARE * area.sum() or (clear & off).any()):
+        return None
+    return off
 
 
 def _colour_and_shape(sizes, d, dbest, labelled, known, scale, library, box_names):
