@@ -77,6 +77,10 @@ SPECK_STROKE_SQUARES = 3.0  # ... or than this many stroke-width squares (a stro
 MAX_DESKEW_DEG = 12.0  # a larger turn is taken as drawn (a tilted block), not as a turned page
 MIN_DESKEW_DEG = 0.25  # a smaller turn is left alone: resampling would blur more than it straightens
 ROTATION_SIDE = 600.0  # the page angle is measured at this long side at most: enough for an angle, fast
+PROJECTION_RANGE_DEG, PROJECTION_STEP_DEG = 1.5, 0.05  # the projection refinement: how far and how finely
+# ... taken only where it sharpens the projection by this factor: printed rules (long, straight, many) do; on
+# plain paper the hand's own strokes, each a little off, pull it away from the page (gradients do better there)
+PROJECTION_MIN_GAIN = 1.1
 MIN_DESKEW_STRENGTH = 0.1  # the strokes' 4-fold orientation coherence (0..1) below which no angle is trusted
 
 # ---- ruled lines
@@ -435,7 +439,34 @@ def estimate_rotation(norm: np.ndarray) -> tuple[float, float]:
         residual, _ = dominant_angle(score, ink_mask(score).mask)
     except SketchError:
         residual = 0.0
-    return (angle + residual if abs(angle + residual) <= MAX_DESKEW_DEG else angle), sw
+    angle = angle + residual if abs(angle + residual) <= MAX_DESKEW_DEG else angle
+    return _sharpest_projection(small, angle), sw
+
+
+def _sharpest_projection(small: np.ndarray, angle: float) -> float:
+    """``angle`` refined to the turn within +-PROJECTION_RANGE_DEG whose ink projects most sharply on the rows
+    and columns (the sum of squared row and column sums): a paper's printed rules and grid project to a few
+    peaks only when they are axis-aligned, to a fraction of a degree, where the gradient orientations leave up
+    to a degree (and a long rule a few pixels off its row is not removed)."""
+    centre = ((small.shape[1] - 1) / 2, (small.shape[0] - 1) / 2)
+    score = ink_score(small)
+    try:
+        score = score * ink_mask(score).mask
+    except SketchError:
+        return angle
+
+    def sharpness(a: float) -> float:
+        turned = cv2.warpAffine(score, _rotation(a, centre), (small.shape[1], small.shape[0]),
+                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        return float((turned.sum(axis=1) ** 2).sum() + (turned.sum(axis=0) ** 2).sum())
+
+    tried = [float(a) for a in angle + np.arange(-PROJECTION_RANGE_DEG, PROJECTION_RANGE_DEG + 1e-9, PROJECTION_STEP_DEG)
+             if abs(a) <= MAX_DESKEW_DEG]
+    values = [sharpness(a) for a in tried]
+    best = tried[int(np.argmax(values))]
+    if max(values) < PROJECTION_MIN_GAIN * sharpness(angle):
+        return angle  # no printed lines to align: a hand's strokes, each a little off, say less than gradients
+    return best if abs(best) >= MIN_DESKEW_DEG else 0.0
 
 
 def _rotation(angle_deg: float, centre: tuple[float, float]) -> np.ndarray:
