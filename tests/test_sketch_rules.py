@@ -36,3 +36,15 @@ def test_an_edge_drawn_along_a_grid_line_survives_its_removal(tmp_path, library_
     found = np.array([b.box_px for b in read_sketch(path, lib).boxes], float)
     matched = len(match_boxes(truth, found))
     assert matched >= least and len(found) - matched <= 2
+
+
+def test_a_turned_grid_page_is_deskewed_to_its_rules(tmp_path):
+    """Sketch 175 (a page turned by 9 degrees): the gradient estimate left it 0.8 degrees off, the grid's lines
+    were not removed and tiled the page with 27 boxes for the 3 drawn; refined by the sharpest projection of the
+    ink, the page angle is the grid's."""
+    from stackitup_drake.sketch.raster import detect_boxes
+
+    lib, path, truth = _draw(tmp_path, 29, 886563257, "temple", -8.999, 3335, 10, True, False, label=True)
+    assert detect_boxes(path).angle_deg == pytest.approx(-8.999, abs=0.15)
+    found = np.array([b.box_px for b in read_sketch(path, lib).boxes], float)
+    assert len(match_boxes(truth, found)) == len(truth) and len(found) <= len(truth) + 1
