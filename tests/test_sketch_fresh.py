@@ -1,6 +1,6 @@
 """The raster reader on fresh generated sketches (benchmarks/generalisation.py's material): sloppy hands with
-hatched blocks, and small pages whose thin interiors are all stroke rim. Each case is one sketch of the fresh
-benchmark (seed 11), drawn again here from its parameters."""
+hatched blocks, small pages whose thin interiors are all stroke rim, and ruled and grid paper. Each case is one
+sketch of the fresh benchmark (seed 11 unless named), drawn again here from its parameters."""
 
 from __future__ import annotations
 
@@ -13,11 +13,11 @@ from stackitup_drake.sketch.reader import read_sketch
 
 
 def _draw(tmp_path, library_index, seed, source, style, paper, rotation, page, n_blocks, label=False, arrows=False,
-          dimensions=False):
+          dimensions=False, bench_seed=11):
     from stackitup_drake.synth.fresh import fresh_structure, random_library
     from stackitup_drake.synth.sketches import render_sketch, save_sketch
 
-    lib = random_library(np.random.default_rng([11, 1, library_index]), name="fresh")
+    lib = random_library(np.random.default_rng([bench_seed, 1, library_index]), name="fresh")
     fresh = fresh_structure(lib, seed, source, n_blocks=n_blocks)
     r = render_sketch(fresh.boxes_m, lib, style=style, seed=seed, paper=paper, rotation_deg=rotation, label=label,
                       arrows=arrows, dimensions=dimensions, page_px=page)
@@ -102,3 +102,31 @@ def test_pieces_flagged_as_strips_join_their_plank(mode):
         out, kept = merged
         assert kept.tolist() == [True, False, False, True]
         assert np.allclose(out[0], [0, 0, 240, 21]) and np.allclose(out[3], boxes[3])
+
+
+# --- ruled and grid paper (fresh seed 41): a block edge drawn along a printed line stays when the line goes
+
+
+@pytest.mark.parametrize("library_index, seed, source, rotation, page, n_blocks, arrows, dimensions, label, least", [
+    (16, 1498395111, "generator", -0.236, 1309, 5, True, False, False, 7),  # sketch 028: 6 of 8 read before
+    (24, 2080652906, "arch", 4.059, 2269, 6, True, True, True, 4),  # sketch 056: 2 of 5 (and 18 extra) before
+])
+def test_an_edge_drawn_along_a_grid_line_survives_its_removal(tmp_path, library_index, seed, source, rotation,
+                                                               page, n_blocks, arrows, dimensions, label, least):
+    """Pencil fainter than the grid's lines in places: where a block edge runs along a line, the line's
+    removal left the edge in dashes and the block open. Dense dashes along a line are now the drawn edge."""
+    lib, path, truth, _ = _draw(tmp_path, library_index, seed, source, "pencil", "grid", rotation, page, n_blocks,
+                                label=label, arrows=arrows, dimensions=dimensions, bench_seed=41)
+    matched, found = _scores(path, lib, truth)
+    assert matched >= least and found - matched <= 2
+
+
+def test_a_turned_grid_page_is_deskewed_to_its_rules(tmp_path):
+    """Sketch 175 (a page turned by 9 degrees): the gradient estimate left it 0.8 degrees off, the grid's lines
+    were not removed and tiled the page with 27 boxes for the 3 drawn; refined by the sharpest projection of the
+    ink, the page angle is the grid's."""
+    lib, path, truth, _ = _draw(tmp_path, 29, 886563257, "temple", "pencil", "grid", -8.999, 3335, 10, label=True,
+                                arrows=True, bench_seed=41)
+    assert detect_boxes(path).angle_deg == pytest.approx(-8.999, abs=0.15)
+    matched, found = _scores(path, lib, truth)
+    assert matched == len(truth) and found <= len(truth) + 1
