@@ -33,12 +33,11 @@ REPO = Path(__file__).resolve().parent
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO.parent))
 
-from generalisation import STYLES, SOURCES, libraries_for, make_sketch, plan  # noqa: E402
+from generalisation import IOU_MATCH, SOURCES, STYLES, libraries_for, make_sketch, plan  # noqa: E402
 
 from stackitup_drake.blocks import BlockLibrary  # noqa: E402
 
 EXACT = 1e-6  # m: "exactly" in line or touching, after regularisation (the intended boxes are exact)
-IOU_MATCH = 0.5
 
 
 def _pairs(boxes: np.ndarray) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:

@@ -95,23 +95,27 @@ def test_scaled_copies_warn_that_the_scale_is_ambiguous():
     assert fit.types == ["cube_m"] * 6 + ["plank"] and not fit.warnings
 
 
+# A blue ballpoint a few colour units from a blue slab's colour, drawing a long plank and eight 2:1 bricks (as read
+# from a generated ballpoint sketch).
+BLUE_PEN_LIB = BlockLibrary.from_dict({"name": "blue-pen", "units": "m", "types": {
+    "brick1": {"size": [0.108, 0.082, 0.051], "color": "#009cdf", "mass": 0.3},
+    "plank1": {"size": [0.2, 0.072, 0.018], "color": "#e17faf", "mass": 0.2},
+    "brick2": {"size": [0.058, 0.048, 0.028], "color": "#d03cdb", "mass": 0.05},
+    "slab1": {"size": [0.143, 0.054, 0.024], "color": "#0056b3", "mass": 0.1},
+    "cube1": {"size": [0.064, 0.064, 0.064], "color": "#c99f56", "mass": 0.2},
+}})
+BALLPOINT_SIZES = np.array([[837, 87], [280, 122], [292, 125], [255, 127], [237, 119], [281, 120], [292, 121],
+                            [247, 126], [232, 124]], float)
+BALLPOINT_COLOURS = np.array([[45.3, 7.0, -36.5], [45.6, 5.6, -33.5], [45.7, 6.2, -34.8], [45.4, 5.8, -34.8],
+                              [45.9, 5.6, -33.6], [46.0, 6.1, -34.4], [45.7, 7.1, -34.7], [45.6, 6.2, -36.0],
+                              [45.2, 5.9, -34.3]])
+
+
 def test_a_pen_clearly_of_one_types_colour_drawing_other_shapes_is_a_pen():
     """A blue ballpoint a few colour units from a blue slab's colour, drawing 2:1 bricks and a long plank: the
     slab's colour explains none of the shapes, so the drawing is read by shape (not every block a doubtful
     slab)."""
-    lib = BlockLibrary.from_dict({"name": "blue-pen", "units": "m", "types": {
-        "brick1": {"size": [0.108, 0.082, 0.051], "color": "#009cdf", "mass": 0.3},
-        "plank1": {"size": [0.2, 0.072, 0.018], "color": "#e17faf", "mass": 0.2},
-        "brick2": {"size": [0.058, 0.048, 0.028], "color": "#d03cdb", "mass": 0.05},
-        "slab1": {"size": [0.143, 0.054, 0.024], "color": "#0056b3", "mass": 0.1},
-        "cube1": {"size": [0.064, 0.064, 0.064], "color": "#c99f56", "mass": 0.2},
-    }})
-    sizes = np.array([[837, 87], [280, 122], [292, 125], [255, 127], [237, 119], [281, 120], [292, 121],
-                      [247, 126], [232, 124]], float)
-    colours = np.array([[45.3, 7.0, -36.5], [45.6, 5.6, -33.5], [45.7, 6.2, -34.8], [45.4, 5.8, -34.8],
-                        [45.9, 5.6, -33.6], [46.0, 6.1, -34.4], [45.7, 7.1, -34.7], [45.6, 6.2, -36.0],
-                        [45.2, 5.9, -34.3]])  # as read from a generated ballpoint sketch
-    fit = assign_types(sizes, colours, lib)
+    fit = assign_types(BALLPOINT_SIZES, BALLPOINT_COLOURS, BLUE_PEN_LIB)
     assert fit.mode == "shape" and fit.types == ["plank1"] + ["brick2"] * 8
     assert "one pen" in fit.warnings[0]
 
@@ -152,21 +156,11 @@ def test_outlines_in_their_types_colours_are_not_faded():
 def test_one_stray_box_of_another_colour_leaves_a_pen_a_pen():
     """The blue ballpoint drawing above with one pale box closed by the red margin rule: one stray of ten, of a small
     area, naming no type clearly, does not make the pen's blocks colour labels."""
-    lib = BlockLibrary.from_dict({"name": "blue-pen", "units": "m", "types": {
-        "brick1": {"size": [0.108, 0.082, 0.051], "color": "#009cdf", "mass": 0.3},
-        "plank1": {"size": [0.2, 0.072, 0.018], "color": "#e17faf", "mass": 0.2},
-        "brick2": {"size": [0.058, 0.048, 0.028], "color": "#d03cdb", "mass": 0.05},
-        "slab1": {"size": [0.143, 0.054, 0.024], "color": "#0056b3", "mass": 0.1},
-        "cube1": {"size": [0.064, 0.064, 0.064], "color": "#c99f56", "mass": 0.2},
-    }})
-    sizes = np.array([[837, 87], [280, 122], [292, 125], [255, 127], [237, 119], [281, 120], [292, 121],
-                      [247, 126], [232, 124], [300, 40]], float)
-    colours = np.array([[45.3, 7.0, -36.5], [45.6, 5.6, -33.5], [45.7, 6.2, -34.8], [45.4, 5.8, -34.8],
-                        [45.9, 5.6, -33.6], [46.0, 6.1, -34.4], [45.7, 7.1, -34.7], [45.6, 6.2, -36.0],
-                        [45.2, 5.9, -34.3], [80.0, 16.0, 10.0]])  # a pale red margin rule
-    fit = assign_types(sizes, colours, lib)
+    sizes = np.vstack([BALLPOINT_SIZES, [[300, 40]]])
+    colours = np.vstack([BALLPOINT_COLOURS, [[80.0, 16.0, 10.0]]])  # a pale red margin rule
+    fit = assign_types(sizes, colours, BLUE_PEN_LIB)
     assert fit.mode == "shape" and fit.types[:9] == ["plank1"] + ["brick2"] * 8
     assert "every block but 1 is drawn in one pen" in fit.warnings[0]
     # two strays of ten by count but most of the area: not a minority, the colours are read as labels
     big = np.vstack([sizes[:9], [[2000, 600], [2000, 600]]])
-    assert assign_types(big, np.vstack([colours, colours[-1:]]), lib).mode != "shape"
+    assert assign_types(big, np.vstack([colours, colours[-1:]]), BLUE_PEN_LIB).mode != "shape"

@@ -434,30 +434,27 @@ def estimate_rotation(norm: np.ndarray) -> tuple[float, float]:
     centre = ((small.shape[1] - 1) / 2, (small.shape[0] - 1) / 2)
     turned = cv2.warpAffine(small, _rotation(angle, centre), (small.shape[1], small.shape[0]),
                             flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    score = ink_score(turned)
+    turned_score = ink_score(turned)
     try:
-        residual, _ = dominant_angle(score, ink_mask(score).mask)
+        residual, _ = dominant_angle(turned_score, ink_mask(turned_score).mask)
     except SketchError:
         residual = 0.0
     angle = angle + residual if abs(angle + residual) <= MAX_DESKEW_DEG else angle
-    return _sharpest_projection(small, angle), sw
+    return _sharpest_projection(score * ink.mask, angle), sw
 
 
-def _sharpest_projection(small: np.ndarray, angle: float) -> float:
+def _sharpest_projection(score: np.ndarray, angle: float) -> float:
     """``angle`` refined to the turn within +-PROJECTION_RANGE_DEG whose ink projects most sharply on the rows
     and columns (the sum of squared row and column sums): a paper's printed rules and grid project to a few
     peaks only when they are axis-aligned, to a fraction of a degree, where the gradient orientations leave up
-    to a degree (and a long rule a few pixels off its row is not removed)."""
-    centre = ((small.shape[1] - 1) / 2, (small.shape[0] - 1) / 2)
-    score = ink_score(small)
-    try:
-        score = score * ink_mask(score).mask
-    except SketchError:
-        return angle
+    to a degree (and a long rule a few pixels off its row is not removed). ``score``: the ink score of the
+    measuring image, paper set to 0."""
+    h, w = score.shape[:2]
+    centre = ((w - 1) / 2, (h - 1) / 2)
 
     def sharpness(a: float) -> float:
-        turned = cv2.warpAffine(score, _rotation(a, centre), (small.shape[1], small.shape[0]),
-                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        turned = cv2.warpAffine(score, _rotation(a, centre), (w, h), flags=cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         return float((turned.sum(axis=1) ** 2).sum() + (turned.sum(axis=0) ** 2).sum())
 
     tried = [float(a) for a in angle + np.arange(-PROJECTION_RANGE_DEG, PROJECTION_RANGE_DEG + 1e-9, PROJECTION_STEP_DEG)

@@ -11,7 +11,7 @@ which edges line up, which blocks touch) and replaces the rough metric detail:
   the size of a block is a hidden support the drawing leaves out;
 - a block on another takes the left edge, right edge or centre of its support, and blocks side by side on
   one level touch, only where the drawing's own noise explains the difference: a stroke width (where the
-  reader put the edge) plus a few percent of the smaller block (how far a hand misses). A deliberate
+  reader put the edge) plus a few percent of the blocks' width (how far a hand misses). A deliberate
   offset, overhang or gap, larger than that, stays, and the relation graph leaves out the alignment, full
   support or contact the paper's looser classifiers would read into it (:func:`decided_pairs`).
 
@@ -40,6 +40,7 @@ NOISE_STROKES_GAP = 3.0
 NOISE_REL = 0.05
 # How alignments and kept offsets or gaps are recorded in the snaps (the relation graph reads them).
 ALIGNED = {"left": "left edge aligned with", "right": "right edge aligned with", "centre": "centred on"}
+RESTS_ON = "rests on"
 KEPT_OFFSET = "kept its offset from"
 KEPT_GAP = "kept its gap from"
 
@@ -78,7 +79,7 @@ def regularise_front_boxes(drawn: np.ndarray, sizes_xz: np.ndarray, min_height: 
             level = max(out[j, Z1] for j in near)
             supports[i] = [j for j in near if abs(out[j, Z1] - level) < snap]
             z0 = level
-            snaps.append(_record(i, "rests on", supports[i], z0 - drawn[i, Z0]))
+            snaps.append(_record(i, RESTS_ON, supports[i], z0 - drawn[i, Z0]))
         elif drawn[i, Z0] < snap:
             z0 = 0.0
             snaps.append(_record(i, "on the table", [], z0 - drawn[i, Z0]))
@@ -123,7 +124,7 @@ def _align_on_supports(drawn: np.ndarray, out: np.ndarray, supports: list[list[i
         j = max(supports[i], key=lambda s: _overlap(drawn[i, X0], drawn[i, X1], drawn[s, X0], drawn[s, X1]))
         wi, wj = out[i, X1] - out[i, X0], out[j, X1] - out[j, X0]
         tol, smaller = drawing_noise(stroke_m, wi, wj), min(wi, wj)
-        half = (out[i, X1] - out[i, X0] - out[j, X1] + out[j, X0]) / 2  # half the true width difference
+        half = (wi - wj) / 2  # half the true width difference
         centre = (drawn[i, X0] + drawn[i, X1] - drawn[j, X0] - drawn[j, X1]) / 2
         offsets = {  # edges: the smaller of as drawn and with the true sizes about the drawn centres
             "left": _smaller(drawn[i, X0] - drawn[j, X0], centre - half),
@@ -215,5 +216,5 @@ def decided_pairs(snaps: list[dict]) -> dict[str, dict]:
     return {
         "aligned": aligned,
         "gaps": {frozenset((r["block"], r["to"][0])) for r in snaps if r["snap"] == KEPT_GAP},
-        "rests": {(r["block"], j) for r in snaps if r["snap"] == "rests on" for j in r["to"]},
+        "rests": {(r["block"], j) for r in snaps if r["snap"] == RESTS_ON for j in r["to"]},
     }
