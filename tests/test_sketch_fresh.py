@@ -48,6 +48,23 @@ def test_hatched_blocks_are_read_whole(tmp_path, library_index, seed, source, ro
     assert matched == found == len(truth)
 
 
+@pytest.mark.parametrize("library_index, seed, source, style, rotation, page, n_blocks, label, dimensions", [
+    (11, 704143257, "overhang", "sloppy-ink", -3.19, 777, 4, False, False),  # sketch 000: 4 of 10 boxes right
+    (6, 203846354, "generator", "sloppy", 8.275, 1959, 4, True, True),  # sketch 007: 3 of 6 right
+])
+def test_hatching_as_wide_as_the_outline_is_read_by_its_cells(tmp_path, library_index, seed, source, style, rotation,
+                                                                page, n_blocks, label, dimensions):
+    """Seed 51: at the working scale the level hatching is as many pixels wide as the outlines, so no opening
+    tells them apart, and each cell between two lines read as a thin block (one hatching stops short of the
+    outline on one side: its cells make one comb-shaped hole). The family of long, thin, evenly spaced,
+    parallel cells, joined across its lines, is the hatched block."""
+    lib, path, truth, r = _draw(tmp_path, library_index, seed, source, style, "plain", rotation, page, n_blocks,
+                                label=label, arrows=True, dimensions=dimensions, bench_seed=51)
+    assert r.extras.get("hatched")
+    matched, found = _scores(path, lib, truth)
+    assert matched == found == len(truth)
+
+
 @pytest.mark.parametrize("library_index, seed, source, rotation, page, n_blocks, label, dimensions, least", [
     (15, 1305830340, "generator", 0.249, 696, 3, False, False, 2),  # sketch 034: 0 of 2 read before
     (3, 1298517308, "generator", -8.371, 411, 5, True, True, 4),  # sketch 113: 0 of 5 read before

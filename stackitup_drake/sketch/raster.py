@@ -155,6 +155,18 @@ HATCH_LINE_STROKES = 3.0  # a hatch line is a thin stroke at least this many str
 HATCH_MIN_LINES = 2  # at least this many parallel hatch lines at distinct offsets (fragments of one weak edge are collinear)
 HATCH_ANGLE_TOL = 20.0  # degrees: hatch lines of one block are parallel within this
 HATCH_OFFSET_STROKES = 1.0  # two hatch lines are distinct when their offsets differ by a stroke width
+# Hatching as the cells it leaves: whatever the pens' widths (at the working scale a hatch line and an outline are
+# often the same pixels wide), parallel hatch lines cut an interior into a family of long, thin, parallel cells,
+# each beside the next across one line; with the lines filled back in, the cells make up the block's interior.
+HATCH_CELL_ELONGATION = 2.5  # a cell between two hatch lines is this many times longer than wide (ends excepted)
+HATCH_CELL_MIN = 3  # cells: at least two hatch lines
+HATCH_CELL_WIDTH_RATIO = 2.0  # cells of one family (and the end cells beside it) are alike wide: within 2x
+HATCH_CELL_SEP_STROKES = 1.5  # two cells of a family are at most this many stroke widths (+1 px) apart: one line
+HATCH_CELL_AXIS_DEG = 10.0  # a family within this of level or upright looks like thin planks drawn flush ...
+HATCH_CELL_AXIS_MIN = 4  # ... so it needs this many cells,
+HATCH_CELL_AXIS_STROKES = 3.0  # ... each at most this many stroke widths wide,
+HATCH_CELL_PITCH_TOL, HATCH_CELL_EVEN_SHARE = 0.35, 0.7  # ... evenly spaced (70 % of the spacings within 35 % of theirs)
+HATCH_CELL_LEVELS = 3  # the cells are looked for at the first gap-closing sizes (hatch lines stop short of the outline)
 
 # ---- per box
 LOCAL_STROKE_PERCENTILE = 90  # an outline's width: its ridge's 90th percentile (the core, not thin ends)
@@ -857,13 +869,12 @@ def _with_hatched_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
     than the outline cuts the interior into strips (level hatching, each a rectangle) or triangles. With the
     thinner strokes opened away, the outline closes one hole; it replaces the pieces inside it when at least
     two parallel lines at distinct offsets, each thinner than that outline, lie inside it (a weak edge
-    between two blocks that the opening breaks leaves collinear fragments, not parallel lines)."""
+    between two blocks that the opening breaks leaves collinear fragments, not parallel lines). Then, however
+    wide the hatching is drawn, each family of cells it leaves (_hatch_families) closes its block the same way."""
     sw = page.ink.sw
-    if sw < HATCH_MIN_SW:
-        return holes
     dist = cv2.distanceTransform(page.mask, cv2.DIST_L2, 3)
     added: list[_Hole] = []
-    for f in HATCH_OPEN_STROKES:
+    for f in HATCH_OPEN_STROKES if sw >= HATCH_MIN_SW else ():
         d = int(round(f * sw))
         thick = cv2.morphologyEx(page.mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d)))
         # the opening also shaves a pixel off the strokes' ragged rims: those are no lines
@@ -885,7 +896,154 @@ def _with_hatched_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
             h.hatched = True
             holes = [x for x, p in zip(holes, pieces) if not p] + [h]
             added.append(h)
+    for h in sorted(_hatch_families(page), key=lambda x: -x.area):
+        base = np.array([x.interior for x in holes]).reshape(-1, 4)
+        if len(base) and (iou_boxes(h.interior[None], base) >= LAYER_SAME_IOU).any():
+            continue  # the outline closed it already (as drawn, or with thinner hatching opened away)
+        if any(_inside_share(h.interior[None], a.interior)[0] >= LAYER_PIECE_INSIDE for a in holes if a.area > h.area):
+            continue  # cells of a block some gap closing already closed whole
+        if any(_inside_share(a.interior[None], h.interior)[0] >= LAYER_PIECE_INSIDE for a in added):
+            continue
+        areas = np.array([x.area for x in holes])
+        pieces = (_inside_share(base, h.interior) >= LAYER_PIECE_INSIDE) & (areas < LAYER_PIECE_AREA * h.area)
+        holes = [x for x, p in zip(holes, pieces) if not p] + [h]
+        added.append(h)
     return holes
+
+
+def _cell_shapes(lab: np.ndarray, stats: np.ndarray, labels: np.ndarray) -> dict[int, tuple]:
+    """Per background component: (centre, direction in degrees mod 180, length, width) of its pixels, as a
+    rectangle of the same second moments (a bar of length L has variance L^2 / 12 along it)."""
+    shapes = {}
+    for l in labels.tolist():
+        x, y, w, h, _ = stats[l]
+        ys, xs = np.nonzero(lab[y : y + h, x : x + w] == l)
+        if len(xs) < 3:
+            continue
+        evals, evecs = np.linalg.eigh(np.cov(np.vstack([xs + x, ys + y]).astype(float)))
+        angle = math.degrees(math.atan2(evecs[1, 1], evecs[0, 1])) % 180.0
+        shapes[l] = (np.array([xs.mean() + x, ys.mean() + y]), angle,
+                     math.sqrt(12.0 * max(evals[1], 0.0)), math.sqrt(12.0 * max(evals[0], 0.0)) + 1.0)
+    return shapes
+
+
+def _hatch_families(page: "_Page") -> list[_Hole]:
+    """Hatched blocks found by the cells their hatching leaves (see HATCH_CELL_*): each family of at least
+    HATCH_CELL_MIN long, parallel cells, each beside the next across a single line, whose union with the lines
+    between them (and the small end cells beside them) is box-shaped. A family of level or upright cells is
+    what thin planks drawn flush also look like; it counts only with many, thin, evenly spaced cells."""
+    sw = page.ink.sw
+    image_size = math.sqrt(page.mask.size)
+    found: list[_Hole] = []
+    for level, f in enumerate(CLOSE_LEVELS[:HATCH_CELL_LEVELS]):
+        k = max(0, int(round(f * image_size))) | (1 if f > 0 else 0)
+        # A square closes the outline's gaps but fills cells thinner than itself; a line along the hatching
+        # closes the gaps where the lines meet the outline and leaves the cells open across.
+        kernels = [_square(k)] + [_line_kernel(k, a) for a in (0.0, 45.0, 90.0, 135.0)] if k >= 2 else [None]
+        for kernel in kernels:
+            mask = page.mask if kernel is None else cv2.morphologyEx(page.mask, cv2.MORPH_CLOSE, kernel)
+            for h in _hatch_families_in(mask, sw, level):
+                if not any(iou_boxes(h.interior[None], g.interior[None])[0, 0] >= LAYER_SAME_IOU for g in found):
+                    found.append(h)
+    return found
+
+
+def _line_kernel(k: int, angle_deg: float) -> np.ndarray:
+    """A k x k structuring element holding a one-pixel line through its centre at angle_deg."""
+    kernel = np.zeros((k, k), np.uint8)
+    c, t = (k - 1) / 2.0, math.radians(angle_deg)
+    d = np.array([math.cos(t), math.sin(t)]) * c
+    p0, p1 = np.rint([c - d[0], c - d[1]]).astype(int), np.rint([c + d[0], c + d[1]]).astype(int)
+    cv2.line(kernel, tuple(int(v) for v in p0), tuple(int(v) for v in p1), 1, 1)
+    return kernel
+
+
+def _hatch_families_in(mask: np.ndarray, sw: float, level: int) -> list[_Hole]:
+    """_hatch_families on one (gap-closed) ink mask."""
+    lab, stats = _holes(mask)
+    areas = stats[:, cv2.CC_STAT_AREA]
+    max_area = 0.25 * mask.size
+    cand = np.flatnonzero((areas >= max(4.0, sw * sw)) & (areas <= max_area))
+    shapes = _cell_shapes(lab, stats, cand)
+    long_ = {l for l, (_, _, L, W) in shapes.items() if L >= HATCH_CELL_ELONGATION * W}
+    if len(long_) < HATCH_CELL_MIN:
+        return []
+    r = int(math.ceil(HATCH_CELL_SEP_STROKES * sw + 1.0))
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    H, W_ = mask.shape
+    near: dict[int, set[int]] = {}
+    for l in shapes:
+        x, y, w, h, _ = stats[l]
+        X0, Y0, X1, Y1 = max(0, x - r), max(0, y - r), min(W_, x + w + r), min(H, y + h + r)
+        grown = cv2.dilate((lab[Y0:Y1, X0:X1] == l).astype(np.uint8), disc) > 0
+        near[l] = {int(v) for v in np.unique(lab[Y0:Y1, X0:X1][grown]) if v != l and v in shapes}
+    # families: long cells joined to long, parallel neighbours
+    parent = {l: l for l in long_}
+
+    def root(l):
+        while parent[l] != l:
+            parent[l] = parent[parent[l]]
+            l = parent[l]
+        return l
+
+    for a in long_:
+        for b in near[a] & long_:
+            wa, wb = shapes[a][3], shapes[b][3]
+            if (abs((shapes[a][1] - shapes[b][1] + 90.0) % 180.0 - 90.0) <= HATCH_ANGLE_TOL
+                    and max(wa, wb) <= HATCH_CELL_WIDTH_RATIO * min(wa, wb)):
+                parent[root(a)] = root(b)
+    groups: dict[int, list[int]] = {}
+    for l in long_:
+        groups.setdefault(root(l), []).append(l)
+    found = []
+    for cells in groups.values():
+        if len(cells) < HATCH_CELL_MIN:
+            continue
+        doubled = np.radians(2.0 * np.array([shapes[c][1] for c in cells]))  # directions mod 180: mean of 2x
+        angle = math.degrees(math.atan2(np.sin(doubled).sum(), np.cos(doubled).sum())) / 2.0 % 180.0
+        biggest, width = max(areas[c] for c in cells), float(np.median([shapes[c][3] for c in cells]))
+        # the end cells (triangles, or what is left by the outline) beside them: no bigger or wider
+        members = set(cells) | {e for c in cells for e in near[c]
+                                if areas[e] <= biggest and shapes[e][3] <= HATCH_CELL_WIDTH_RATIO * width}
+        x0 = max(0, min(stats[m][0] for m in members) - r)
+        y0 = max(0, min(stats[m][1] for m in members) - r)
+        x1 = min(W_, max(stats[m][0] + stats[m][2] for m in members) + r)
+        y1 = min(H, max(stats[m][1] + stats[m][3] for m in members) + r)
+        cells_roi = np.isin(lab[y0:y1, x0:x1], list(members)).astype(np.uint8)
+        union = cv2.morphologyEx(cells_roi, cv2.MORPH_CLOSE, disc) | cells_roi  # the lines between cells filled in
+        n, ulab, ustats, _ = cv2.connectedComponentsWithStats(union, connectivity=4)
+        if n < 2:
+            continue
+        big = 1 + int(np.argmax(ustats[1:, cv2.CC_STAT_AREA]))
+        hole = _measure(ulab, ustats, big, level)
+        if hole.rect_iou < MIN_RECT_IOU:
+            continue
+        if min(angle % 90.0, 90.0 - angle % 90.0) <= HATCH_CELL_AXIS_DEG and not _even_lines(
+                cells_roi, hole.interior, upright=abs(angle - 90.0) <= HATCH_CELL_AXIS_DEG, sw=sw):
+            continue
+        hole.interior = hole.interior + np.array([x0, y0, x0, y0], float)
+        hole.bbox = (hole.bbox[0] + x0, hole.bbox[1] + y0, hole.bbox[2], hole.bbox[3])
+        hole.hatched = True
+        found.append(hole)
+    return found
+
+
+def _even_lines(cells: np.ndarray, interior: np.ndarray, upright: bool, sw: float) -> bool:
+    """Whether level (or upright) lines cut a box into many thin, evenly spaced cells: the rows (columns)
+    mostly ink, not cell, are the lines; at least HATCH_CELL_AXIS_MIN - 1 of them, spaced evenly, the cells
+    between them at most HATCH_CELL_AXIS_STROKES stroke widths wide."""
+    x0, y0, x1, y1 = interior.astype(int)
+    box = cells[y0 : y1 + 1, x0 : x1 + 1]
+    share = box.mean(axis=0 if upright else 1)
+    ink = np.concatenate([[False], share < 0.5, [False]])
+    starts, ends = np.flatnonzero(ink[1:] & ~ink[:-1]), np.flatnonzero(~ink[1:] & ink[:-1])
+    if len(starts) < HATCH_CELL_AXIS_MIN - 1:
+        return False
+    pitch = np.diff((starts + ends) / 2.0)
+    if len(pitch) and np.median(pitch) - np.median(ends - starts) > HATCH_CELL_AXIS_STROKES * sw:
+        return False
+    even = np.abs(pitch - np.median(pitch)) <= HATCH_CELL_PITCH_TOL * np.median(pitch)
+    return bool(even.mean() >= HATCH_CELL_EVEN_SHARE)
 
 
 def iou_boxes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
