@@ -60,6 +60,7 @@ STAGES = [
     ("stackitup_drake.design.loop", "backward_step", "hidden-support search"),
     ("stackitup_drake.design.loop", "strict_check", "simulation (strict check)"),
     ("stackitup_drake.design.pipeline", "strict_check", "simulation (strict check)"),
+    ("stackitup_drake.stability.sim", "strict_check", "simulation (strict check)"),
     ("stackitup_drake.design.pipeline", "robot_order", "assembly order"),
     ("stackitup_drake.design.pipeline", "detections_image", "detections.png"),
     ("stackitup_drake.design.pipeline", "beside_sketch", "front_view.png"),
@@ -243,9 +244,10 @@ def worker(tree: Path, manifest: Path, results: Path, out: Path) -> None:
     """The warm process (run with ``tree`` first on PYTHONPATH): import, load every model, build the
     example and then every sketch of ``manifest``; every measurement to ``results`` (JSON)."""
     started = time.perf_counter()
+    from stackitup_drake import api, defaults  # before torch: the package may set torch's OpenMP options
+
     import torch
 
-    from stackitup_drake import api, defaults
     from stackitup_drake.blocks import BlockLibrary
     from stackitup_drake.errors import StackitupError
 

@@ -171,15 +171,11 @@ def _cmd_ground(args: argparse.Namespace) -> int:
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from stackitup_drake.blocks import BlockLibrary
-    from stackitup_drake.design.pipeline import build_from_sketch
-    from stackitup_drake.diffusion.sampler import RelationModels
+    from stackitup_drake import api
 
-    library = BlockLibrary.resolve(args.library)
-    result = build_from_sketch(
-        args.sketch, library, seed=args.seed, hidden_supports=not args.no_hidden_supports,
-        candidates=args.candidates, max_iterations=args.max_iterations, models=RelationModels(args.weights),
-        progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+    result = api.Session(args.library, weights=args.weights).build(
+        args.sketch, seed=args.seed, hidden_supports=not args.no_hidden_supports, candidates=args.candidates,
+        max_iterations=args.max_iterations, progress=lambda msg: print(msg, file=sys.stderr, flush=True),
     )
     written = result.write(args.out, replay=not args.no_replay)
     _warn(args.command, result.sketch.warnings + result.warnings)
@@ -515,8 +511,25 @@ def _torch_threads(args: argparse.Namespace) -> int | None:
     return 1 if args.command in _ONE_TORCH_THREAD else None
 
 
+# Commands whose process ends without the interpreter's teardown (see main): their outputs are written and
+# closed when they return, and nothing they leave needs a finaliser.
+_QUICK_EXIT = {"parse", "check", "ground", "build", "simulate", "execute"}
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command. As the ``stackitup`` process (``argv`` None), a pipeline command then ends the process
+    at once: the interpreter's teardown of torch and Drake adds 0.5-0.8 s to every command and does nothing
+    the outputs need (docs/benchmarks.md, "Build speed")."""
     args = build_parser().parse_args(argv)
+    code = _run(args)
+    if argv is None and args.command in _QUICK_EXIT:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _run(args: argparse.Namespace) -> int:
     output = _output_folder(args)
     problem = output and _unwritable(output[1])
     if problem:  # refused before any work, so no result is lost at the end

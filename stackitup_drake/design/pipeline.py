@@ -9,21 +9,24 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.defaults import CANDIDATES, MAX_ITERATIONS, SEED
-from stackitup_drake.design.loop import GroundingRun, Iteration, ground_iteratively
-from stackitup_drake.viz.detections import detections_image
-from stackitup_drake.viz.images import write_png
-from stackitup_drake.viz.views import beside_sketch, iso_view
-from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.io import optional_output, staged_output, write_json_atomic
 from stackitup_drake.relations import RelationGraph, graph_from_sketch
 from stackitup_drake.sketch import Sketch
-from stackitup_drake.stability.sim import SimResult, rest_positions, simulate, strict_check
+from stackitup_drake.viz.detections import detections_image
+from stackitup_drake.viz.images import write_png
+from stackitup_drake.viz.replay import replay_html
+from stackitup_drake.viz.views import beside_sketch, iso_view
+
+if TYPE_CHECKING:  # torch, scipy and Drake are imported by the stages that use them (the grounding, the judge)
+    from stackitup_drake.design.loop import GroundingRun, Iteration
+    from stackitup_drake.diffusion.sampler import RelationModels
+    from stackitup_drake.stability.sim import SimResult
 
 @dataclass
 class BuildResult:
@@ -108,9 +111,9 @@ class BuildResult:
                 write_png(stage / "front_view.png", beside_sketch(sketch_img, self.structure, self.library))
             with optional_output(stage / "view3d.png", warnings):
                 write_png(stage / "view3d.png", iso_view(self.structure, self.library))
-            if replay:
+            if replay:  # the strict check's own run, from the poses it sampled (no second simulation)
                 with optional_output(stage / "view3d.html", warnings):
-                    simulate(self.structure, self.library, html=stage / "view3d.html", validate=False)
+                    replay_html(self.structure, self.library, self.sim, stage / "view3d.html")
             with optional_output(stage / "graph.svg", warnings):  # else graph.dot, to render elsewhere
                 self.run.graph.write_svg(stage / "graph.svg", colors)
             self.warnings = warnings
@@ -122,6 +125,8 @@ class BuildResult:
 
 def settled(structure: Structure) -> Structure:
     """Blocks resting exactly on their highest supports (the simulator's starting poses)."""
+    from stackitup_drake.stability.sim import rest_positions
+
     positions = rest_positions(structure) if len(structure) else []
     return Structure([
         Block(b.id, b.type, b.size, p, b.hidden, b.sketch_box) for b, p in zip(structure.blocks, positions)
@@ -161,6 +166,8 @@ def finish(run: GroundingRun, sketch: Sketch, library: BlockLibrary,
     verdict where the loop ran the strict check on this structure, else a strict check run here. A
     structure that another simulation found standing but the strict check does not is NOT stable
     (iterations.json keeps both verdicts)."""
+    from stackitup_drake.stability.sim import strict_check
+
     boxes = {b.id: b.box_px for b in sketch.boxes}
     structure = settled(Structure([
         Block(b.id, b.type, b.size, b.position, b.hidden, None if b.hidden else boxes.get(b.id))
@@ -205,6 +212,8 @@ def build_from_graph(
     models: RelationModels | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> BuildResult:
+    from stackitup_drake.design.loop import ground_iteratively
+
     started = time.perf_counter()
     say = progress or (lambda _msg: None)
     run = ground_iteratively(graph, library, models, seed=seed, candidates=candidates,

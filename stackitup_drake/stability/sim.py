@@ -119,6 +119,9 @@ class SimResult:
     simulated_seconds: float = 0.0  # settings.duration, or less where the blocks came to rest earlier
     # The settings asked for (a run that blew up was retried at a smaller step): whose verdict this is.
     settings: SimSettings = field(default=DEFAULT_SETTINGS, repr=False)
+    # The poses the verdict sampled (every check_interval, from t = 0), as (time, positions (N, 3), rotation
+    # matrices (N, 3, 3)): what a replay of this run draws (viz/replay.py); empty where none were sampled.
+    trace: tuple = field(default=(), repr=False)
 
     @property
     def strict(self) -> bool:
@@ -250,7 +253,7 @@ def simulate(
         if meshcat is not None:
             meshcat.StartRecording(set_visualizations_while_recording=False)
         try:
-            position, orientation, worst = _settle(simulator, scene, settings)
+            position, orientation, worst, trace = _settle(simulator, scene, settings)
             break
         except RuntimeError as exc:
             # Rarely, a contact solve blows up ("SceneGraph encountered a non-finite value"); a smaller step
@@ -277,6 +280,7 @@ def simulate(
         cpu_seconds=time.process_time() - start,
         simulated_seconds=simulator.get_context().get_time(),
         settings=asked,
+        trace=tuple(trace),
     )
 
 
@@ -292,11 +296,11 @@ def strict_check(
 
 def _settle(
     simulator: Simulator, scene: BlockScene, settings: SimSettings
-) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray], list]:
     """Advance to ``settings.duration``, or stop once the blocks are at rest (see SimSettings.early_stop);
-    the blocks' final positions (N, 3) and rotation matrices (N, 3, 3), and each block's farthest distance
+    the blocks' final positions (N, 3) and rotation matrices (N, 3, 3), each block's farthest distance
     and angle from its starting pose at the checks (every check_interval; zeros unless
-    settings.worst_excursion)."""
+    settings.worst_excursion), and the poses at the start and at every check (SimResult.trace)."""
     context = scene.plant.GetMyContextFromRoot(simulator.get_context())
 
     def poses() -> tuple[np.ndarray, np.ndarray]:
@@ -304,16 +308,18 @@ def _settle(
         return np.array([x.translation() for x in X]), np.array([x.rotation().matrix() for x in X])
 
     start_position, start_rotation = poses()
+    trace = [(0.0, start_position, start_rotation)]
     far, turned_most = np.zeros(len(scene.bodies)), np.zeros(len(scene.bodies))
     if not settings.early_stop and not settings.worst_excursion:
         simulator.AdvanceTo(settings.duration)
-        return *poses(), (far, turned_most)
+        return *poses(), (far, turned_most), []
     history: list[tuple[float, np.ndarray, np.ndarray]] = []  # poses over the last settle_window seconds
     checks = int(np.ceil(settings.duration / settings.check_interval - 1e-9))
     for k in range(1, checks + 1):
         t = min(settings.duration, k * settings.check_interval)
         simulator.AdvanceTo(t)
         position, rotation = poses()
+        trace.append((t, position, rotation))
         if settings.worst_excursion:
             far = np.maximum(far, np.linalg.norm(position - start_position, axis=1))
             turned_most = np.maximum(turned_most, _angles(start_rotation, rotation))
@@ -325,7 +331,7 @@ def _settle(
             turned = max(_angles(r, rotation).max() for _, _, r in history)
             if moved < settings.settle_move and turned < settings.settle_turn:
                 break
-    return position, rotation, (far, turned_most)
+    return position, rotation, (far, turned_most), trace
 
 
 def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
