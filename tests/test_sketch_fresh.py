@@ -49,8 +49,8 @@ def test_hatched_blocks_are_read_whole(tmp_path, library_index, seed, source, ro
 
 
 @pytest.mark.parametrize("library_index, seed, source, style, rotation, page, n_blocks, label, dimensions", [
-    (11, 704143257, "overhang", "sloppy-ink", -3.19, 777, 4, False, False),  # sketch 000: 4 of 10 boxes right
-    (6, 203846354, "generator", "sloppy", 8.275, 1959, 4, True, True),  # sketch 007: 3 of 6 right
+    (11, 704143257, "overhang", "sloppy-ink", -3.19, 777, 8, True, False),  # sketch 000: 4 of 10 boxes right
+    (6, 203846354, "generator", "sloppy", 8.275, 1959, 3, False, True),  # sketch 007: 3 of 6 right
 ])
 def test_hatching_as_wide_as_the_outline_is_read_by_its_cells(tmp_path, library_index, seed, source, style, rotation,
                                                                 page, n_blocks, label, dimensions):
@@ -63,6 +63,22 @@ def test_hatching_as_wide_as_the_outline_is_read_by_its_cells(tmp_path, library_
     assert r.extras.get("hatched")
     matched, found = _scores(path, lib, truth)
     assert matched == found == len(truth)
+
+
+@pytest.mark.parametrize("library_index, seed, style, paper, rotation, page, n_blocks, label", [
+    (14, 725599505, "sloppy-ink", "plain", -7.507, 642, 7, False),  # sketch 022: a post hatched level, 5 of 6 read
+    (3, 1613134165, "sloppy", "photo", -3.625, 635, 4, True),  # sketch 030: two columns taken for one, 6 of 8
+])
+def test_a_narrow_block_hatched_level_is_read_by_its_stack_of_cells(tmp_path, library_index, seed, style, paper,
+                                                                     rotation, page, n_blocks, label):
+    """Seed 53: across a narrow post the level hatching leaves short cells, no longer than wide, stacked one on
+    the next: a stack of many, thin, evenly spaced cells, each inside the box they make up, is the post. Two
+    columns side by side are no such family: each sticks out past the other's ends."""
+    lib, path, truth, r = _draw(tmp_path, library_index, seed, "generator", style, paper, rotation, page, n_blocks,
+                                label=label, bench_seed=53)
+    assert r.extras.get("hatched")
+    matched, _ = _scores(path, lib, truth)
+    assert matched == len(truth)
 
 
 @pytest.mark.parametrize("library_index, seed, source, rotation, page, n_blocks, label, dimensions, least", [

@@ -158,15 +158,25 @@ HATCH_OFFSET_STROKES = 1.0  # two hatch lines are distinct when their offsets di
 # Hatching as the cells it leaves: whatever the pens' widths (at the working scale a hatch line and an outline are
 # often the same pixels wide), parallel hatch lines cut an interior into a family of long, thin, parallel cells,
 # each beside the next across one line; with the lines filled back in, the cells make up the block's interior.
-HATCH_CELL_ELONGATION = 2.5  # a cell between two hatch lines is this many times longer than wide (ends excepted)
+HATCH_CELL_ELONGATION = 2.5  # a cell between two hatch lines is this many times longer than wide (ends excepted),
 HATCH_CELL_MIN = 3  # cells: at least two hatch lines
 HATCH_CELL_WIDTH_RATIO = 2.0  # cells of one family (and the end cells beside it) are alike wide: within 2x
 HATCH_CELL_SEP_STROKES = 1.5  # two cells of a family are at most this many stroke widths (+1 px) apart: one line
 HATCH_CELL_AXIS_DEG = 10.0  # a family within this of level or upright looks like thin planks drawn flush ...
 HATCH_CELL_AXIS_MIN = 4  # ... so it needs this many cells,
+HATCH_CELL_STACK_MIN = 5  # ... and a stack of short cells (across a narrow block) this many,
+HATCH_CELL_BOXY = 0.6  # ... each filling this share of its box (no triangle of a slanted hatching),
+HATCH_CELL_SPACING_RATIO = 3.0  # ... and spaced alike within 3x
+# Level or upright cells with their lines filled in are box-shaped: IoU with their robust box at least this (a
+# sloppy hand's bowed sides allowed: alike cells, each on the next, make no L or T); slanted ones as any hole
+HATCH_CELL_RECT_IOU = 0.7
+HATCH_CELL_SAME_IOU = 0.75  # families found at two gap-closing sizes this alike are one
+HATCH_CELL_OVERLAP = 0.5  # a family lying this much inside a larger one found before is a piece of it
 HATCH_CELL_AXIS_STROKES = 3.0  # ... each at most this many stroke widths wide,
 HATCH_CELL_PITCH_TOL, HATCH_CELL_EVEN_SHARE = 0.35, 0.7  # ... evenly spaced (70 % of the spacings within 35 % of theirs)
 HATCH_CELL_LEVELS = 3  # the cells are looked for at the first gap-closing sizes (hatch lines stop short of the outline)
+HATCH_CELL_MAX_AREA_REL = 0.25  # a cell is at most this share of the page (not the paper around a frame)
+HATCH_CELL_CLOSE_DEG = (0.0, 45.0, 90.0, 135.0)  # ... by a square, and by lines along the hatching
 
 # ---- per box
 LOCAL_STROKE_PERCENTILE = 90  # an outline's width: its ridge's 90th percentile (the core, not thin ends)
@@ -902,8 +912,9 @@ def _with_hatched_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
             continue  # the outline closed it already (as drawn, or with thinner hatching opened away)
         if any(_inside_share(h.interior[None], a.interior)[0] >= LAYER_PIECE_INSIDE for a in holes if a.area > h.area):
             continue  # cells of a block some gap closing already closed whole
-        if any(_inside_share(a.interior[None], h.interior)[0] >= LAYER_PIECE_INSIDE for a in added):
-            continue
+        if any(_inside_share(a.interior[None], h.interior)[0] >= LAYER_PIECE_INSIDE
+               or _inside_share(h.interior[None], a.interior)[0] >= HATCH_CELL_OVERLAP for a in added):
+            continue  # a piece of a family found whole (a gap closing joined it to a neighbour's cells)
         areas = np.array([x.area for x in holes])
         pieces = (_inside_share(base, h.interior) >= LAYER_PIECE_INSIDE) & (areas < LAYER_PIECE_AREA * h.area)
         holes = [x for x, p in zip(holes, pieces) if not p] + [h]
@@ -934,16 +945,26 @@ def _hatch_families(page: "_Page") -> list[_Hole]:
     what thin planks drawn flush also look like; it counts only with many, thin, evenly spaced cells."""
     sw = page.ink.sw
     image_size = math.sqrt(page.mask.size)
+    ys, xs = np.nonzero(page.mask)
+    if ys.size == 0:
+        return []
+    pad = int(max(CLOSE_LEVELS[:HATCH_CELL_LEVELS]) * image_size) + 4  # the drawing alone, for speed
+    X0, Y0 = max(0, xs.min() - pad), max(0, ys.min() - pad)
+    drawing = np.ascontiguousarray(page.mask[Y0 : ys.max() + pad + 1, X0 : xs.max() + pad + 1])
+    shift = np.array([X0, Y0, X0, Y0], float)
     found: list[_Hole] = []
     for level, f in enumerate(CLOSE_LEVELS[:HATCH_CELL_LEVELS]):
         k = max(0, int(round(f * image_size))) | (1 if f > 0 else 0)
         # A square closes the outline's gaps but fills cells thinner than itself; a line along the hatching
         # closes the gaps where the lines meet the outline and leaves the cells open across.
-        kernels = [_square(k)] + [_line_kernel(k, a) for a in (0.0, 45.0, 90.0, 135.0)] if k >= 2 else [None]
+        kernels = [_square(k)] + [_line_kernel(k, a) for a in HATCH_CELL_CLOSE_DEG] if k >= 2 else [None]
         for kernel in kernels:
-            mask = page.mask if kernel is None else cv2.morphologyEx(page.mask, cv2.MORPH_CLOSE, kernel)
-            for h in _hatch_families_in(mask, sw, level):
-                if not any(iou_boxes(h.interior[None], g.interior[None])[0, 0] >= LAYER_SAME_IOU for g in found):
+            mask = drawing if kernel is None else cv2.morphologyEx(drawing, cv2.MORPH_CLOSE, kernel)
+            for h in _hatch_families_in(mask, sw, level, HATCH_CELL_MAX_AREA_REL * page.mask.size):
+                h.interior = h.interior + shift
+                h.bbox = (h.bbox[0] + X0, h.bbox[1] + Y0, h.bbox[2], h.bbox[3])
+                # a finer level's family wins over a coarser one much like it (closing adds to its edges)
+                if not any(iou_boxes(h.interior[None], g.interior[None])[0, 0] >= HATCH_CELL_SAME_IOU for g in found):
                     found.append(h)
     return found
 
@@ -958,15 +979,14 @@ def _line_kernel(k: int, angle_deg: float) -> np.ndarray:
     return kernel
 
 
-def _hatch_families_in(mask: np.ndarray, sw: float, level: int) -> list[_Hole]:
-    """_hatch_families on one (gap-closed) ink mask."""
+def _hatch_families_in(mask: np.ndarray, sw: float, level: int, max_area: float) -> list[_Hole]:
+    """_hatch_families on one (gap-closed) ink mask; cells up to max_area pixels."""
     lab, stats = _holes(mask)
     areas = stats[:, cv2.CC_STAT_AREA]
-    max_area = 0.25 * mask.size
     cand = np.flatnonzero((areas >= max(4.0, sw * sw)) & (areas <= max_area))
     shapes = _cell_shapes(lab, stats, cand)
     long_ = {l for l, (_, _, L, W) in shapes.items() if L >= HATCH_CELL_ELONGATION * W}
-    if len(long_) < HATCH_CELL_MIN:
+    if len(shapes) < HATCH_CELL_MIN:
         return []
     r = int(math.ceil(HATCH_CELL_SEP_STROKES * sw + 1.0))
     disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
@@ -977,30 +997,20 @@ def _hatch_families_in(mask: np.ndarray, sw: float, level: int) -> list[_Hole]:
         X0, Y0, X1, Y1 = max(0, x - r), max(0, y - r), min(W_, x + w + r), min(H, y + h + r)
         grown = cv2.dilate((lab[Y0:Y1, X0:X1] == l).astype(np.uint8), disc) > 0
         near[l] = {int(v) for v in np.unique(lab[Y0:Y1, X0:X1][grown]) if v != l and v in shapes}
-    # families: long cells joined to long, parallel neighbours
-    parent = {l: l for l in long_}
-
-    def root(l):
-        while parent[l] != l:
-            parent[l] = parent[parent[l]]
-            l = parent[l]
-        return l
-
-    for a in long_:
-        for b in near[a] & long_:
-            wa, wb = shapes[a][3], shapes[b][3]
-            if (abs((shapes[a][1] - shapes[b][1] + 90.0) % 180.0 - 90.0) <= HATCH_ANGLE_TOL
-                    and max(wa, wb) <= HATCH_CELL_WIDTH_RATIO * min(wa, wb)):
-                parent[root(a)] = root(b)
-    groups: dict[int, list[int]] = {}
-    for l in long_:
-        groups.setdefault(root(l), []).append(l)
+    families = [(cells, _mean_direction([shapes[c][1] for c in cells]))
+                for cells in _groups(long_, near, lambda a, b: _parallel_alike(shapes[a], shapes[b]))]
+    # Across a narrow block hatched level (upright) the cells are short: a stack of alike cells, one on the next
+    boxy = {l for l in shapes if areas[l] >= HATCH_CELL_BOXY * stats[l][2] * stats[l][3]}  # not a triangle
+    for upright in (False, True):
+        stacked = _groups(boxy, near, lambda a, b: _stacked_alike(stats[a], stats[b], upright))
+        families += [(cells, 90.0 if upright else 0.0) for cells in stacked if len(cells) >= HATCH_CELL_STACK_MIN]
     found = []
-    for cells in groups.values():
-        if len(cells) < HATCH_CELL_MIN:
+    for cells, angle in families:
+        axis = min(angle % 90.0, 90.0 - angle % 90.0) <= HATCH_CELL_AXIS_DEG
+        if len(cells) < (HATCH_CELL_AXIS_MIN if axis else HATCH_CELL_MIN):
             continue
-        doubled = np.radians(2.0 * np.array([shapes[c][1] for c in cells]))  # directions mod 180: mean of 2x
-        angle = math.degrees(math.atan2(np.sin(doubled).sum(), np.cos(doubled).sum())) / 2.0 % 180.0
+        if not axis and np.median([shapes[c][2] / shapes[c][3] for c in cells]) < HATCH_CELL_ELONGATION:
+            continue
         biggest, width = max(areas[c] for c in cells), float(np.median([shapes[c][3] for c in cells]))
         # the end cells (triangles, or what is left by the outline) beside them: no bigger or wider
         members = set(cells) | {e for c in cells for e in near[c]
@@ -1010,22 +1020,74 @@ def _hatch_families_in(mask: np.ndarray, sw: float, level: int) -> list[_Hole]:
         x1 = min(W_, max(stats[m][0] + stats[m][2] for m in members) + r)
         y1 = min(H, max(stats[m][1] + stats[m][3] for m in members) + r)
         cells_roi = np.isin(lab[y0:y1, x0:x1], list(members)).astype(np.uint8)
-        union = cv2.morphologyEx(cells_roi, cv2.MORPH_CLOSE, disc) | cells_roi  # the lines between cells filled in
+        # the lines between the cells filled in: level or upright ones by a closing straight across them (a disc
+        # would cut the corners of a narrow block), slanted ones (crossing its corners anyway) by a disc
+        across = _line_kernel(2 * r + 1, angle + 90.0) if axis else disc
+        union = cv2.morphologyEx(cells_roi, cv2.MORPH_CLOSE, across) | cells_roi
         n, ulab, ustats, _ = cv2.connectedComponentsWithStats(union, connectivity=4)
         if n < 2:
             continue
         big = 1 + int(np.argmax(ustats[1:, cv2.CC_STAT_AREA]))
         hole = _measure(ulab, ustats, big, level)
-        if hole.rect_iou < MIN_RECT_IOU:
+        if hole.rect_iou < (HATCH_CELL_RECT_IOU if axis else MIN_RECT_IOU):
             continue
-        if min(angle % 90.0, 90.0 - angle % 90.0) <= HATCH_CELL_AXIS_DEG and not _even_lines(
+        # hatching fills its block: every cell lies in the box (blocks side by side stick out at their ends)
+        inner = hole.interior + np.array([x0 - r, y0 - r, x0 + r, y0 + r], float)
+        cell_boxes = np.array([[stats[c][0], stats[c][1], stats[c][0] + stats[c][2] - 1, stats[c][1] + stats[c][3] - 1]
+                               for c in cells], float)
+        if (_inside_share(cell_boxes, inner) < LAYER_PIECE_INSIDE).any():
+            continue
+        if axis and not _even_lines(
                 cells_roi, hole.interior, upright=abs(angle - 90.0) <= HATCH_CELL_AXIS_DEG, sw=sw):
             continue
         hole.interior = hole.interior + np.array([x0, y0, x0, y0], float)
         hole.bbox = (hole.bbox[0] + x0, hole.bbox[1] + y0, hole.bbox[2], hole.bbox[3])
         hole.hatched = True
-        found.append(hole)
+        if not any(iou_boxes(hole.interior[None], g.interior[None])[0, 0] >= LAYER_SAME_IOU for g in found):
+            found.append(hole)
     return found
+
+
+def _groups(nodes: set[int], near: dict[int, set[int]], joined) -> list[list[int]]:
+    """Connected groups of ``nodes`` under ``joined(a, b)`` between neighbours."""
+    parent = {l: l for l in nodes}
+
+    def root(l):
+        while parent[l] != l:
+            parent[l] = parent[parent[l]]
+            l = parent[l]
+        return l
+
+    for a in nodes:
+        for b in near[a] & nodes:
+            if b > a and joined(a, b):
+                parent[root(a)] = root(b)
+    groups: dict[int, list[int]] = {}
+    for l in nodes:
+        groups.setdefault(root(l), []).append(l)
+    return list(groups.values())
+
+
+def _mean_direction(angles: list[float]) -> float:
+    """Mean of directions modulo 180 degrees (the mean of the doubled angles, halved)."""
+    doubled = np.radians(2.0 * np.asarray(angles))
+    return math.degrees(math.atan2(np.sin(doubled).sum(), np.cos(doubled).sum())) / 2.0 % 180.0
+
+
+def _parallel_alike(a: tuple, b: tuple) -> bool:
+    """Two cell shapes (centre, direction, length, width) parallel and alike wide."""
+    return (abs((a[1] - b[1] + 90.0) % 180.0 - 90.0) <= HATCH_ANGLE_TOL
+            and max(a[3], b[3]) <= HATCH_CELL_WIDTH_RATIO * min(a[3], b[3]))
+
+
+def _stacked_alike(a: np.ndarray, b: np.ndarray, upright: bool) -> bool:
+    """Two cells' (x, y, w, h) boxes one on the other (``upright``: one beside the other), overlapping along
+    the lines by half the shorter, alike long and, as a sloppy hand spaces its lines, not too unlike wide."""
+    (pa, la), (pb, lb) = ((0, 2), (1, 3)) if not upright else ((1, 3), (0, 2))  # along the lines, across them
+    overlap = min(a[pa] + a[la], b[pa] + b[la]) - max(a[pa], b[pa])
+    return (overlap >= 0.5 * min(a[la], b[la])
+            and max(a[la], b[la]) <= HATCH_CELL_WIDTH_RATIO * min(a[la], b[la])
+            and max(a[lb], b[lb]) <= HATCH_CELL_SPACING_RATIO * min(a[lb], b[lb]))
 
 
 def _even_lines(cells: np.ndarray, interior: np.ndarray, upright: bool, sw: float) -> bool:
