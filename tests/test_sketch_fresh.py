@@ -81,6 +81,16 @@ def test_a_narrow_block_hatched_level_is_read_by_its_stack_of_cells(tmp_path, li
     assert matched == len(truth)
 
 
+def test_filled_posts_side_by_side_are_no_hatching(tmp_path):
+    """Seed 54, sketch 006: four filled posts drawn flush side by side are alike, thin, evenly spaced upright
+    cells, as upright hatching's are; but their interiors are tinted and hatching leaves the paper bare, so
+    each stays a post (the cell search, before this check, read them as one hatched block)."""
+    lib, path, truth, _ = _draw(tmp_path, 9, 1753576286, "generator", "marker-fill", "photo", -1.591, 1569, 10,
+                                label=True, arrows=True, bench_seed=54)
+    matched, found = _scores(path, lib, truth)
+    assert matched == found == len(truth)
+
+
 @pytest.mark.parametrize("library_index, seed, source, rotation, page, n_blocks, label, dimensions, least", [
     (15, 1305830340, "generator", 0.249, 696, 3, False, False, 2),  # sketch 034: 0 of 2 read before
     (3, 1298517308, "generator", -8.371, 411, 5, True, True, 4),  # sketch 113: 0 of 5 read before

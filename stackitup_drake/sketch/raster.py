@@ -170,6 +170,7 @@ HATCH_CELL_SPACING_RATIO = 3.0  # ... and spaced alike within 3x
 # Level or upright cells with their lines filled in are box-shaped: IoU with their robust box at least this (a
 # sloppy hand's bowed sides allowed: alike cells, each on the next, make no L or T); slanted ones as any hole
 HATCH_CELL_RECT_IOU = 0.7
+HATCH_CELL_INSIDE = 0.95  # each level or upright cell lies this much inside the box they make up (fills its block)
 HATCH_CELL_SAME_IOU = 0.75  # families found at two gap-closing sizes this alike are one
 HATCH_CELL_OVERLAP = 0.5  # a family lying this much inside a larger one found before is a piece of it
 HATCH_CELL_AXIS_STROKES = 3.0  # ... each at most this many stroke widths wide,
@@ -950,8 +951,11 @@ def _hatch_families(page: "_Page") -> list[_Hole]:
         return []
     pad = int(max(CLOSE_LEVELS[:HATCH_CELL_LEVELS]) * image_size) + 4  # the drawing alone, for speed
     X0, Y0 = max(0, xs.min() - pad), max(0, ys.min() - pad)
-    drawing = np.ascontiguousarray(page.mask[Y0 : ys.max() + pad + 1, X0 : xs.max() + pad + 1])
+    crop = (slice(Y0, ys.max() + pad + 1), slice(X0, xs.max() + pad + 1))
+    drawing = np.ascontiguousarray(page.mask[crop])
     shift = np.array([X0, Y0, X0, Y0], float)
+    far = cv2.distanceTransform(1 - page.mask, cv2.DIST_L2, 3) >= 0.5 * sw + 1.5  # off the strokes' soft edges
+    tint = page.score[crop] - _paper_level(page.score, far, np.zeros((0, 4))), far[crop]
     found: list[_Hole] = []
     for level, f in enumerate(CLOSE_LEVELS[:HATCH_CELL_LEVELS]):
         k = max(0, int(round(f * image_size))) | (1 if f > 0 else 0)
@@ -960,7 +964,7 @@ def _hatch_families(page: "_Page") -> list[_Hole]:
         kernels = [_square(k)] + [_line_kernel(k, a) for a in HATCH_CELL_CLOSE_DEG] if k >= 2 else [None]
         for kernel in kernels:
             mask = drawing if kernel is None else cv2.morphologyEx(drawing, cv2.MORPH_CLOSE, kernel)
-            for h in _hatch_families_in(mask, sw, level, HATCH_CELL_MAX_AREA_REL * page.mask.size):
+            for h in _hatch_families_in(mask, sw, level, HATCH_CELL_MAX_AREA_REL * page.mask.size, tint):
                 h.interior = h.interior + shift
                 h.bbox = (h.bbox[0] + X0, h.bbox[1] + Y0, h.bbox[2], h.bbox[3])
                 # a finer level's family wins over a coarser one much like it (closing adds to its edges)
@@ -979,8 +983,10 @@ def _line_kernel(k: int, angle_deg: float) -> np.ndarray:
     return kernel
 
 
-def _hatch_families_in(mask: np.ndarray, sw: float, level: int, max_area: float) -> list[_Hole]:
-    """_hatch_families on one (gap-closed) ink mask; cells up to max_area pixels."""
+def _hatch_families_in(mask: np.ndarray, sw: float, level: int, max_area: float,
+                       tint: tuple[np.ndarray, np.ndarray]) -> list[_Hole]:
+    """_hatch_families on one (gap-closed) ink mask; cells up to max_area pixels; ``tint``: the ink score over
+    the paper's, and where it can be measured (away from the strokes)."""
     lab, stats = _holes(mask)
     areas = stats[:, cv2.CC_STAT_AREA]
     cand = np.flatnonzero((areas >= max(4.0, sw * sw)) & (areas <= max_area))
@@ -1020,6 +1026,9 @@ def _hatch_families_in(mask: np.ndarray, sw: float, level: int, max_area: float)
         x1 = min(W_, max(stats[m][0] + stats[m][2] for m in members) + r)
         y1 = min(H, max(stats[m][1] + stats[m][3] for m in members) + r)
         cells_roi = np.isin(lab[y0:y1, x0:x1], list(members)).astype(np.uint8)
+        measured = (cells_roi > 0) & tint[1][y0:y1, x0:x1]
+        if measured.sum() >= MIN_FILL_PIXELS and np.median(tint[0][y0:y1, x0:x1][measured]) >= FILLED_MIN_FILL:
+            continue  # tinted cells: filled blocks drawn side by side (hatching leaves the paper bare)
         # the lines between the cells filled in: level or upright ones by a closing straight across them (a disc
         # would cut the corners of a narrow block), slanted ones (crossing its corners anyway) by a disc
         across = _line_kernel(2 * r + 1, angle + 90.0) if axis else disc
@@ -1035,7 +1044,7 @@ def _hatch_families_in(mask: np.ndarray, sw: float, level: int, max_area: float)
         inner = hole.interior + np.array([x0 - r, y0 - r, x0 + r, y0 + r], float)
         cell_boxes = np.array([[stats[c][0], stats[c][1], stats[c][0] + stats[c][2] - 1, stats[c][1] + stats[c][3] - 1]
                                for c in cells], float)
-        if (_inside_share(cell_boxes, inner) < LAYER_PIECE_INSIDE).any():
+        if (_inside_share(cell_boxes, inner) < (HATCH_CELL_INSIDE if axis else LAYER_PIECE_INSIDE)).any():
             continue
         if axis and not _even_lines(
                 cells_roi, hole.interior, upright=abs(angle - 90.0) <= HATCH_CELL_AXIS_DEG, sw=sw):
