@@ -164,6 +164,16 @@ def test_an_edge_drawn_along_a_grid_line_survives_its_removal(tmp_path, library_
     assert matched >= least and found - matched <= 2
 
 
+def test_an_edge_drawn_just_off_a_major_grid_line_survives(tmp_path):
+    """Seed 54, sketch 042 (both slabs missed before): grid paper's major lines go by their colour alone, and
+    took every pixel of their band, a faint pencil edge drawn a pixel or two beside the line with them. Only
+    the line's own width about its centre goes."""
+    lib, path, truth, _ = _draw(tmp_path, 10, 1810237605, "generator", "pencil", "grid", 7.599, 1233, 6, label=True,
+                                bench_seed=54)
+    matched, found = _scores(path, lib, truth)
+    assert matched == found == len(truth)
+
+
 def test_a_turned_grid_page_is_deskewed_to_its_rules(tmp_path):
     """Sketch 175 (a page turned by 9 degrees): the gradient estimate left it 0.8 degrees off, the grid's lines
     were not removed and tiled the page with 27 boxes for the 3 drawn; refined by the sharpest projection of the

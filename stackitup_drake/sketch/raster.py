@@ -99,6 +99,7 @@ RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL = 0.05, 0.5  # ink above the rule's lev
 # stroke crossing the line keeps about one stroke width of a window, far less.
 RULE_OVERDRAWN_STROKES, RULE_OVERDRAWN_MIN_PX, RULE_OVERDRAWN_SHARE = 10.0, 15, 0.3
 RULE_ALONG_SHARE = 0.6  # a dash along the rule covers under this share of the rule's band across (a crossing stroke all of it)
+RULE_CORE_PX = 1.0  # grid paper's major lines go by colour only within their own half width (+1 px) of their centre
 RULE_COLOUR_TOL = 0.12  # ink whose colour differs from the rule's by more (per channel, 0..1) is drawn on it
 
 # ---- holes (block interiors)
@@ -556,10 +557,15 @@ def remove_ruled_lines(ink: Ink, norm: np.ndarray, by_colour: bool = False) -> t
         if not family and (axis == 0 or rule_level > LONE_RULE_MAX_REL * ink.level):
             continue  # a lone horizontal line (a ground line) or one as strong as the drawing: no rule
         rule_col = np.median(np.array(colours), axis=0)
-        for rows in spans:
+        for g, rows in zip(groups, spans):
             d = np.abs(col[rows] - rule_col).max(axis=2)
             if by_colour:
                 same = d <= 2 * RULE_COLOUR_TOL
+                # only the rule's own width about its centre: a block edge drawn a little off it stays
+                across = (m[rows] > 0).sum(axis=0)
+                half = 0.5 * float(np.median(across[across > 0])) + RULE_CORE_PX if (across > 0).any() else 0.0
+                offset = np.arange(rows.start, rows.stop) - float(g.mean())
+                same &= (np.abs(offset) <= half)[:, None]
             else:
                 same = ((t[rows] <= rule_level + max(RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL * rule_level))
                         & (d <= RULE_COLOUR_TOL))
