@@ -95,7 +95,7 @@ def draw_sketches(n: int, n_large: int, seed: int, out: Path) -> list[dict[str, 
     for size, k in wanted:
         lo, hi = SMALL if size == "small" else LARGE
         for _attempt in range(200):
-            source = "generator" if size == "large" or k % 2 == 0 else designs[(k // 2) % len(designs)]
+            source = "generator" if size == "large" or k % 2 == 0 else designs[int(rng.integers(len(designs)))]
             target = int(rng.integers(lo, hi + 1))
             try:
                 fresh = fresh_structure(library, int(rng.integers(1 << 31)), source, n_blocks=target)
@@ -240,9 +240,14 @@ class StageTimers:
         return taken
 
 
-def worker(tree: Path, manifest: Path, results: Path, out: Path) -> None:
-    """The warm process (run with ``tree`` first on PYTHONPATH): import, load every model, build the
-    example and then every sketch of ``manifest``; every measurement to ``results`` (JSON)."""
+def worker(tree: Path, manifest: Path, out: Path, warm_n: int | None = None) -> None:
+    """The warm process (run with ``tree`` first on PYTHONPATH): import, load every model, then build each
+    sketch asked for on stdin (one JSON line per sketch: its index in ``manifest``, -1 for the shipped
+    example) and answer one JSON line with its measurements (on the protocol's own copy of stdout; anything
+    else the pipeline prints goes to stderr). Sketches from index ``warm_n`` on are skipped."""
+    protocol = os.fdopen(os.dup(1), "w")
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
     started = time.perf_counter()
     from stackitup_drake import api, defaults  # before torch: the package may set torch's OpenMP options
 
@@ -262,8 +267,7 @@ def worker(tree: Path, manifest: Path, results: Path, out: Path) -> None:
         raise SystemExit(f"worker for {tree} imported {located}")
     library = BlockLibrary.default()
     if hasattr(api, "Session"):
-        session = api.Session(library, preload=True)
-        build = session.build
+        build = api.Session(library).preload().build
     else:  # a checkout without the warm path: one shared set of models
         from stackitup_drake.diffusion.sampler import RelationModels
 
@@ -273,44 +277,81 @@ def worker(tree: Path, manifest: Path, results: Path, out: Path) -> None:
         build = lambda path: api.build(path, library, models=models)  # noqa: E731
     loaded = time.perf_counter()
     timers = StageTimers(STAGES)
-    entries = [{"file": None, "size": "example"}] + json.loads(manifest.read_text())
-    records = []
-    for k, entry in enumerate(entries):
+    entries = json.loads(manifest.read_text())
+
+    def answer(doc: dict) -> None:
+        protocol.write(json.dumps(doc) + "\n")
+        protocol.flush()
+
+    answer({"import_s": round(imported - started, 3), "models_s": round(loaded - imported, 3),
+            "timers": timers.installed})
+    for line in sys.stdin:
+        k = json.loads(line)["k"]
+        entry = {"file": None, "size": "example"} if k < 0 else entries[k]
         path = None if entry["file"] is None else manifest.parent / entry["file"]
-        rec: dict[str, Any] = {"file": entry["file"], "size": entry["size"]}
+        rec: dict[str, Any] = {"file": entry["file"], "size": entry["size"], "load": os.getloadavg()[0]}
+        if warm_n is not None and k >= warm_n:
+            answer({**rec, "outcome": "skipped", "build_s": 0.0})
+            continue
         t0 = time.perf_counter()
         try:
             result = build(path)
         except StackitupError as exc:
             rec.update(outcome="refused", error=str(exc)[:200], build_s=round(time.perf_counter() - t0, 3))
             timers.take()
-            records.append(rec)
+            answer(rec)
             continue
         rec["build_s"] = round(time.perf_counter() - t0, 3)
         rec["build_stages"] = timers.take()
-        folder = out / f"{k:03d}"
+        folder = out / ("example" if k < 0 else f"{k:03d}")
         t1 = time.perf_counter()
         result.write(folder)
         rec["write_s"] = round(time.perf_counter() - t1, 3)
         rec["write_stages"] = timers.take()
         rec.update(outcome="ok", digest=structure_digest(folder / "structure.json"), blocks=len(result.structure),
                    hidden=result.hidden_count, iterations=len(result.run.iterations), stable=bool(result.sim.stable))
-        records.append(rec)
-        print(f"\rwarm {tree}: {k + 1}/{len(entries)}", end="", file=sys.stderr, flush=True)
-    print(file=sys.stderr)
-    results.write_text(json.dumps({"tree": str(tree), "import_s": round(imported - started, 3),
-                                   "models_s": round(loaded - imported, 3), "timers": timers.installed,
-                                   "records": records}, indent=1) + "\n")
+        answer(rec)
 
 
-def warm_run(tree: Path, manifest: Path, work: Path) -> dict[str, Any]:
-    results = work / "warm.json"
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(tree), "--manifest", str(manifest),
-           "--results", str(results), "--out", str(work / "builds")]
-    proc = subprocess.run(cmd, env=tree_env(tree), cwd=work)
-    if proc.returncode:
-        raise SystemExit(f"the warm worker for {tree} failed ({proc.returncode})")
-    return json.loads(results.read_text())
+class WarmProcess:
+    """A warm worker process for one checkout, asked for one sketch at a time."""
+
+    def __init__(self, tree: Path, manifest: Path, work: Path, warm_n: int | None = None):
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(tree), "--manifest", str(manifest),
+               "--out", str(work / "builds"), *(["--warm-n", str(warm_n)] if warm_n is not None else [])]
+        self.tree = tree
+        self.proc = subprocess.Popen(cmd, env=tree_env(tree), cwd=work, stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True)
+        self.summary = self._answer()
+        self.summary.update(tree=str(tree), records=[])
+
+    def _answer(self) -> dict[str, Any]:
+        line = self.proc.stdout.readline()
+        if not line:
+            raise SystemExit(f"the warm worker for {self.tree} failed ({self.proc.wait()})")
+        return json.loads(line)
+
+    def build(self, k: int) -> dict[str, Any]:
+        self.proc.stdin.write(json.dumps({"k": k}) + "\n")
+        self.proc.stdin.flush()
+        rec = self._answer()
+        self.summary["records"].append(rec)
+        return rec
+
+    def close(self) -> dict[str, Any]:
+        self.proc.stdin.close()
+        self.proc.wait()
+        return self.summary
+
+
+def interleaved(trees: list[Path], n: int, run) -> list[dict[str, Any]]:
+    """``run(tree, k)`` for k = -1 (the shipped example), 0 .. n-1 and every tree, the trees' order
+    alternating from sketch to sketch; one record per sketch, by tree."""
+    records = []
+    for k in range(-1, n):
+        order = trees if k % 2 else trees[::-1]
+        records.append({str(tree): run(tree, k) for tree in order})
+    return records
 
 
 # ----------------------------------------------------------------------------------------------- report
@@ -382,9 +423,9 @@ def agreement(data: dict[str, Any]) -> dict[str, str]:
         out["cold, every checkout the same structure.json"] = f"{same} of {len(cold)}"
     if cold and data.get("warm"):
         for t in names:
-            warm = {r["file"]: r.get("digest") for r in data["warm"][t]["records"]}
-            same = sum(warm.get(c["file"]) == c[t]["digest"] for c in cold)
-            out[f"{Path(t).name}: warm = cold"] = f"{same} of {len(cold)}"
+            warm = {r["file"]: r.get("digest") for r in data["warm"][t]["records"] if r["outcome"] != "skipped"}
+            same = sum(warm[c["file"]] == c[t]["digest"] for c in cold if c["file"] in warm)
+            out[f"{Path(t).name}: warm = cold"] = f"{same} of {len(warm)}"
     for t in names:
         refused = sum(c[t]["rc"] != 0 for c in cold)
         if refused:
@@ -403,12 +444,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-cold", action="store_true", help="skip the cold processes")
     ap.add_argument("--no-warm", action="store_true", help="skip the warm process")
     ap.add_argument("--repeats", type=int, default=5, help="runs of each import measurement")
+    ap.add_argument("--warm-n", type=int, default=None, metavar="N",
+                    help="build only the example and the first N sketches warm (default: all)")
     ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--manifest", type=Path, help=argparse.SUPPRESS)
-    ap.add_argument("--results", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker is not None:
-        worker(args.worker, args.manifest, args.results, args.out)
+        worker(args.worker, args.manifest, args.out, args.warm_n)
         return 0
 
     out = args.out.resolve()
@@ -424,27 +466,34 @@ def main(argv: list[str] | None = None) -> int:
                             "machine": f"{os.cpu_count()} CPU cores, {os.uname().machine}",
                             "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     data["imports"] = import_times(trees, args.repeats, out)
+    jobs = [{"file": None, "size": "example"}] + entries
     if not args.no_cold:
-        cold = []
-        jobs = [{"file": None, "size": "example"}] + entries
-        for k, entry in enumerate(jobs):
-            rec: dict[str, Any] = {"file": entry["file"], "size": entry["size"]}
-            order = trees if k % 2 == 0 else trees[::-1]
-            for tree in order:
-                folder = out / "cold" / (tree.name or "tree") / f"{k:03d}"
-                sketch = None if entry["file"] is None else sketches_dir / entry["file"]
-                rec[str(tree)] = cold_build(tree, sketch, folder)
-            cold.append(rec)
-            print(f"\rcold: {k + 1}/{len(jobs)} " + " ".join(f"{rec[str(t)]['seconds']:.1f}" for t in trees),
-                  end="", file=sys.stderr, flush=True)
+        def cold_one(tree: Path, k: int) -> dict[str, Any]:
+            sketch = None if k < 0 else sketches_dir / entries[k]["file"]
+            rec = cold_build(tree, sketch, out / "cold" / (tree.name or "tree") / ("example" if k < 0 else f"{k:03d}"))
+            print(f"\rcold {k + 2}/{len(jobs)} {tree.name}: {rec['seconds']:.1f} s   ", end="", file=sys.stderr,
+                  flush=True)
+            return rec
+
+        data["cold"] = [{"file": job["file"], "size": job["size"], **rec}
+                        for job, rec in zip(jobs, interleaved(trees, len(entries), cold_one))]
         print(file=sys.stderr)
-        data["cold"] = cold
     if not args.no_warm:
-        data["warm"] = {}
-        for tree in trees:
+        workers = {}
+        for tree in trees:  # started one after the other: their imports and model loading are timed alone
             work = out / "warm" / (tree.name or "tree")
             work.mkdir(parents=True, exist_ok=True)
-            data["warm"][str(tree)] = warm_run(tree, sketches_dir / "manifest.json", work)
+            workers[tree] = WarmProcess(tree, sketches_dir / "manifest.json", work, args.warm_n)
+
+        def warm_one(tree: Path, k: int) -> dict[str, Any]:
+            rec = workers[tree].build(k)
+            print(f"\rwarm {k + 2}/{len(jobs)} {tree.name}: {rec['build_s']:.1f} s   ", end="", file=sys.stderr,
+                  flush=True)
+            return rec
+
+        interleaved(trees, len(entries), warm_one)
+        print(file=sys.stderr)
+        data["warm"] = {str(tree): w.close() for tree, w in workers.items()}
     data["others_cores"] = round(load.others_cores(), 2)
     data["agreement"] = agreement(data)
     text = report(data)
