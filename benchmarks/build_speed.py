@@ -1,8 +1,8 @@
 """Build speed: what a user waits for, from a sketch to a checked, stable structure (issue 25).
 
     python benchmarks/build_speed.py [--n 40] [--large 3] [--seed 0] [--out out/build_speed]
-        [--tree /tmp/speed_base ...] [--no-cold] [--no-warm] [--repeats 5]
-    python benchmarks/build_speed.py --n 8 --large 0        # quick mode, a few minutes
+        [--tree /tmp/speed_base ...] [--no-cold] [--no-warm] [--warm-n N] [--repeats 5]
+    python benchmarks/build_speed.py --n 8 --large 0 --warm-n 4   # quick mode: 10-15 minutes on 2 busy cores
 
 Sketches: fresh ones, drawn once into OUT/sketches with the project's own material (synth/fresh.py's
 ``fresh_structure``, half generator structures and half landmark designs, some needing hidden supports;
@@ -16,9 +16,10 @@ the same sketches, interleaved sketch by sketch so that the machine's load falls
 - imports: ``python -c 'import stackitup_drake.cli'`` and ``stackitup --help``, ``--repeats`` times each;
 - cold: the whole ``stackitup build SKETCH --out DIR`` process (the console script, the checkout first on
   PYTHONPATH), wall time from start to exit;
-- warm: one process per checkout (this script with ``--worker``) that imports the pipeline, loads every
-  relation model (``api.Session`` where the checkout has one, else one shared ``RelationModels``), builds the
-  shipped example as its warm-up and then every sketch: ``build`` (the time a notebook waits for the result)
+- warm: one process per checkout (this script with ``--worker``, started one after the other and then kept
+  side by side, asked for one sketch at a time) that imports the pipeline, loads every relation model
+  (``api.Session`` where the checkout has one, else one shared ``RelationModels``), builds the shipped
+  example first and then every sketch (the first ``--warm-n``): ``build`` (the time a notebook waits for the result)
   and ``write`` (every output, as the CLI writes them), each split into stages by timers put around the
   pipeline's functions (STAGES; a name a checkout lacks is skipped): parse, grounding (sampling, refinement,
   the candidates' LP judging and relation checks), the hidden-support search, the strict simulation, the
