@@ -419,9 +419,10 @@ def agreement(data: dict[str, Any]) -> dict[str, str]:
     names = data["trees"]
     out: dict[str, str] = {}
     cold = data.get("cold", [])
-    if len(names) > 1 and cold:
-        same = sum(len({c[t]["digest"] for t in names}) == 1 for c in cold)
-        out["cold, every checkout the same structure.json"] = f"{same} of {len(cold)}"
+    built = [c for c in cold if all(c[t]["rc"] == 0 for t in names)]
+    if len(names) > 1 and built:
+        same = sum(len({c[t]["digest"] for t in names}) == 1 for c in built)
+        out["cold, every checkout the same structure.json"] = f"{same} of {len(built)}"
     if cold and data.get("warm"):
         for t in names:
             warm = {r["file"]: r.get("digest") for r in data["warm"][t]["records"] if r["outcome"] != "skipped"}
