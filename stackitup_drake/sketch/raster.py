@@ -16,6 +16,8 @@ Pipeline (every length is relative to the image, the drawing or the measured str
 6. Holes of the ink mask (regions not connected to the page border) = block interiors, found at several
    gap-closing sizes; a coarser level only adds blocks a finer level missed, or splits a finer hole that was
    two blocks joined through a gap in their shared edge, never squares off a closed non-rectangular region.
+   A hatched block is closed by its outline alone: thinner hatching opened away, or, however wide it is drawn,
+   the family of parallel cells its lines leave joined across those lines.
 7. Each hole -> a box out to the stroke centre line (interior grown by half the local stroke width). Holes
    that are small (letters), not rectangular (text, curves), unfilled in a filled sketch, or the gaps
    between pillars closed by a drawn ground line are rejected; thin strips along blocks (edges drawn twice,
