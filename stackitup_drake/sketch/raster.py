@@ -38,6 +38,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
+import networkx as nx
 import numpy as np
 
 from stackitup_drake.errors import SketchError
@@ -161,23 +162,23 @@ HATCH_OFFSET_STROKES = 1.0  # two hatch lines are distinct when their offsets di
 # Hatching as the cells it leaves: whatever the pens' widths (at the working scale a hatch line and an outline are
 # often the same pixels wide), parallel hatch lines cut an interior into a family of long, thin, parallel cells,
 # each beside the next across one line; with the lines filled back in, the cells make up the block's interior.
-HATCH_CELL_ELONGATION = 2.5  # a cell between two hatch lines is this many times longer than wide (ends excepted),
+HATCH_CELL_ELONGATION = 2.5  # a cell between two hatch lines is this many times longer than wide (ends excepted)
 HATCH_CELL_MIN = 3  # cells: at least two hatch lines
 HATCH_CELL_WIDTH_RATIO = 2.0  # cells of one family (and the end cells beside it) are alike wide: within 2x
 HATCH_CELL_SEP_STROKES = 1.5  # two cells of a family are at most this many stroke widths (+1 px) apart: one line
 HATCH_CELL_AXIS_DEG = 10.0  # a family within this of level or upright looks like thin planks drawn flush ...
 HATCH_CELL_AXIS_MIN = 4  # ... so it needs this many cells,
-HATCH_CELL_STACK_MIN = 5  # ... and a stack of short cells (across a narrow block) this many,
+HATCH_CELL_AXIS_STROKES = 3.0  # ... each at most this many stroke widths wide,
+HATCH_CELL_PITCH_TOL, HATCH_CELL_EVEN_SHARE = 0.35, 0.7  # ... evenly spaced (70 % of the spacings within 35 % of theirs),
+HATCH_CELL_INSIDE = 0.95  # ... each lying this much inside the box they make up (hatching fills its block);
+HATCH_CELL_STACK_MIN = 5  # a stack of short cells (across a narrow block) needs this many,
 HATCH_CELL_BOXY = 0.6  # ... each filling this share of its box (no triangle of a slanted hatching),
 HATCH_CELL_SPACING_RATIO = 3.0  # ... and spaced alike within 3x
 # Level or upright cells with their lines filled in are box-shaped: IoU with their robust box at least this (a
 # sloppy hand's bowed sides allowed: alike cells, each on the next, make no L or T); slanted ones as any hole
 HATCH_CELL_RECT_IOU = 0.7
-HATCH_CELL_INSIDE = 0.95  # each level or upright cell lies this much inside the box they make up (fills its block)
 HATCH_CELL_SAME_IOU = 0.75  # families found at two gap-closing sizes this alike are one
 HATCH_CELL_OVERLAP = 0.5  # a family lying this much inside a larger one found before is a piece of it
-HATCH_CELL_AXIS_STROKES = 3.0  # ... each at most this many stroke widths wide,
-HATCH_CELL_PITCH_TOL, HATCH_CELL_EVEN_SHARE = 0.35, 0.7  # ... evenly spaced (70 % of the spacings within 35 % of theirs)
 HATCH_CELL_LEVELS = 3  # the cells are looked for at the first gap-closing sizes (hatch lines stop short of the outline)
 HATCH_CELL_MAX_AREA_REL = 0.25  # a cell is at most this share of the page (not the paper around a frame)
 HATCH_CELL_CLOSE_DEG = (0.0, 45.0, 90.0, 135.0)  # ... by a square, and by lines along the hatching
@@ -1066,23 +1067,12 @@ def _hatch_families_in(mask: np.ndarray, sw: float, level: int, max_area: float,
 
 
 def _groups(nodes: set[int], near: dict[int, set[int]], joined) -> list[list[int]]:
-    """Connected groups of ``nodes`` under ``joined(a, b)`` between neighbours."""
-    parent = {l: l for l in nodes}
-
-    def root(l):
-        while parent[l] != l:
-            parent[l] = parent[parent[l]]
-            l = parent[l]
-        return l
-
-    for a in nodes:
-        for b in near[a] & nodes:
-            if b > a and joined(a, b):
-                parent[root(a)] = root(b)
-    groups: dict[int, list[int]] = {}
-    for l in nodes:
-        groups.setdefault(root(l), []).append(l)
-    return list(groups.values())
+    """Connected groups of ``nodes`` under ``joined(a, b)`` between neighbours (each in ``nodes``' order)."""
+    graph = nx.Graph()
+    graph.add_nodes_from(nodes)
+    graph.add_edges_from((a, b) for a in nodes for b in near[a] & nodes if b > a and joined(a, b))
+    rank = {l: i for i, l in enumerate(nodes)}
+    return [sorted(group, key=rank.__getitem__) for group in nx.connected_components(graph)]
 
 
 def _mean_direction(angles: list[float]) -> float:
