@@ -147,6 +147,22 @@ def test_pieces_flagged_as_strips_join_their_plank(mode):
         assert np.allclose(out[0], [0, 0, 240, 21]) and np.allclose(out[3], boxes[3])
 
 
+@pytest.mark.parametrize("library_index, seed, style, paper, rotation, page, n_blocks, label, arrows", [
+    (2, 1253800333, "sloppy", "plain", 2.407, 1076, 4, False, True),  # sketch 065: 3 extra boxes before
+    (1, 1634013577, "sloppy-ink", "lined", -6.768, 702, 8, True, False),  # sketch 019: 1 extra box before
+])
+def test_the_slot_between_two_blocks_drawn_apart_is_no_block(tmp_path, library_index, seed, style, paper, rotation,
+                                                               page, n_blocks, label, arrows):
+    """Seed 53: blocks drawn a little apart leave a slot between them, walled by their sides, which one's edge
+    overshooting its corner closes; it read as a thin block. A hole walled along both long sides by other
+    boxes, far longer than wide, with an end on a wall's edge line, is now judged against the library like a
+    strip, and no type has its size."""
+    lib, path, truth, _ = _draw(tmp_path, library_index, seed, "generator", style, paper, rotation, page, n_blocks,
+                                label=label, arrows=arrows, bench_seed=53)
+    matched, found = _scores(path, lib, truth)
+    assert matched == found == len(truth)
+
+
 # --- ruled and grid paper (fresh seed 41): a block edge drawn along a printed line stays when the line goes
 
 

@@ -115,6 +115,9 @@ THIN_MAX_DEV_PX, THIN_MAX_DEV_STROKES = 1.0, 0.5  # ... its mean edge deviation:
 MAIN_RUN_REL, MAIN_RUN_PERCENTILE = 0.5, 90  # a robust box's rows/columns: over half the typical (90th pct) count
 # When a gap had to be closed, each side of the hole must still be drawn along at least this fraction.
 MIN_SIDE_DRAWN = 0.6
+# A slot between two blocks closes at its end only where their edges overshoot towards each other: at most two
+# overshoots across, so it is far longer (along the blocks' sides) than wide.
+SLOT_ASPECT = 2.0
 # A hole that was one block at a finer level splits only along a mostly drawn wall (not an overshoot).
 MIN_SPLIT_DRAWN = 0.75
 MIN_SPLIT_AREA_REL = 0.6  # ... and only into parts covering this fraction of it (not into corner slivers)
@@ -1477,11 +1480,13 @@ def _select(page: _Page, c: _Candidates) -> tuple[np.ndarray, np.ndarray, np.nda
     tol = _tolerance(c.strokes)
     ground = find_ground_line(page.mask, c.boxes[keep], page.ink.sw)
     idx = np.flatnonzero(keep)
-    # Strips; the ground line takes part as a very wide pseudo-block reaching down past the page.
+    # Slots and strips; the ground line takes part as a very wide pseudo-block reaching down past the page.
+    span = page.mask.shape[1]
+    floor = np.array([[-span, ground, 2 * span, ground + span]]) if ground is not None else np.zeros((0, 4))
+    slots = idx[_slots(c.boxes[idx], floor, tol)]
     ext, fills, strokes = c.boxes[idx], c.fills[idx], c.strokes[idx]
     if ground is not None:
-        span = page.mask.shape[1]
-        ext = np.vstack([ext, [-span, ground, 2 * span, ground + span]])
+        ext = np.vstack([ext, floor])
         ref = np.nanmedian(fills) if (~np.isnan(fills)).any() else 0.0
         fills, strokes = np.append(fills, ref), np.append(strokes, page.ink.sw)
     ext, strip_keep, is_strip = _resolve_strips(ext, fills, strokes, filled, tol)
@@ -1494,7 +1499,34 @@ def _select(page: _Page, c: _Candidates) -> tuple[np.ndarray, np.ndarray, np.nda
         solid = idx[~strips[idx]]
         idx = np.setdiff1d(idx, solid[_ground_gaps(boxes[solid], ground, tol)])
     strips[idx] |= _enclosed(boxes[idx], ground, tol)
+    strips[slots] = True
     return boxes, idx, strips[idx], ground, filled
+
+
+def _slots(boxes: np.ndarray, floor: np.ndarray, tol: float) -> np.ndarray:
+    """Holes that may be the slot between two neighbours, closed at an end by their edges running on.
+
+    Two blocks drawn a little apart leave a slot between them, walled by their sides; where an edge of
+    theirs overshoots its corner across the slot (or two edges nearly meet across it, and a gap closing
+    joins them), the slot closes and reads as a block. A slot is walled along both its long sides by other
+    boxes' sides (or the ground line ``floor``), each along at least STRIP_COVER_REL of it; it is SLOT_ASPECT
+    times longer than wide (overshoots bridge little); and an end of it lies on the same end of a wall (that
+    wall's edge run on). Such a hole reads exactly like a thin block drawn flush between two others with an
+    end lined up with theirs, so, like a strip, it is flagged for the reader to judge against the library."""
+    walls = np.vstack([boxes, floor])
+    slot = np.zeros(len(boxes), bool)
+    for i, b in enumerate(boxes):
+        for end in range(4):  # left, right, top, bottom
+            lo, hi, plo, phi = (1, 3, 0, 2) if end >= 2 else (0, 2, 1, 3)  # walls at plo, phi along lo..hi
+            if b[hi] - b[lo] < SLOT_ASPECT * (b[phi] - b[plo]):
+                continue
+            others = np.arange(len(walls)) != i
+            beside = [others & (np.abs(walls[:, phi] - b[plo]) <= tol), others & (np.abs(walls[:, plo] - b[phi]) <= tol)]
+            e = (0, 2, 1, 3)[end]  # the end's coordinate
+            running_on = (np.abs(walls[beside[0] | beside[1], e] - b[e]) <= tol).any()
+            slot[i] |= running_on and all(
+                _covered(b[lo], b[hi], walls[w][:, [lo, hi]]) >= STRIP_COVER_REL * (b[hi] - b[lo]) for w in beside)
+    return slot
 
 
 def _enclosed(boxes: np.ndarray, ground: float | None, tol: float) -> np.ndarray:
