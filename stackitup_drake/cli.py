@@ -346,8 +346,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("structure", type=Path, help="structure JSON file")
     p.add_argument("--sim", action="store_true", help="simulate 2 s in Drake instead of the LP (slower)")
     p.add_argument("--strict", action="store_true",
-                   help="with --sim (implied): the strict check that `build` reports, 3 s at a 0.25 ms step, no "
-                   "early stop, every block within 1 cm and 5 degrees (about 10x slower than --sim)")
+                   help="with --sim (implied): the strict check that `build` reports, 3 s at a 0.25 ms step, every "
+                   "block within 1 cm and 5 degrees throughout, stopped early only where it certainly stands "
+                   "(slower than --sim)")
     p.set_defaults(func=_cmd_check)
 
     p = sub.add_parser(

@@ -178,7 +178,19 @@ def test_strict_check_fails_a_tilt_the_normal_simulation_lets_stand() -> None:
     strict = strict_check(structure, LIB)
     assert strict.strict and strict.settings == STRICT_SETTINGS
     assert not strict.stable and strict.falling == [2] and strict.stability == pytest.approx(2 / 3)
-    assert strict.simulated_seconds == pytest.approx(STRICT_SETTINGS.duration)  # no early stop
+    assert strict.simulated_seconds == pytest.approx(STRICT_SETTINGS.duration)  # it moves: no early stop
+
+
+def test_strict_check_stops_early_only_where_it_certainly_stands() -> None:
+    """A bar centred on a cube stands far inside its edges: the strict check stops once it is at rest. The
+    same bar 1 mm inside its knife edge also stands, but the LP finds it within certain_margin of tipping,
+    so the check runs the whole 3 s (a block near its knife edge may leave its rest late)."""
+    centred = strict_check(stack(("cube_l", 0, 0), ("bar", 0.0, 0)), LIB)
+    assert centred.stable and centred.strict
+    assert STRICT_SETTINGS.certain_after <= centred.simulated_seconds < 1.0
+    assert centred.displacement.max() < STRICT_SETTINGS.certain_move
+    near_edge = strict_check(stack(("cube_l", 0, 0), ("bar", 0.0229, 0)), LIB)
+    assert near_edge.stable and near_edge.simulated_seconds == pytest.approx(STRICT_SETTINGS.duration)
 
 
 def brick_wall() -> Structure:

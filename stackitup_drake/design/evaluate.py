@@ -7,8 +7,9 @@ The manifest is a JSON list of {"file", "case", "boxes_px": [[type, x0, y0, x1, 
 measured against the manifest's boxes_m (the structure the person meant), matched to the detected blocks
 by overlap in pixels; a block that was not detected fails every relation it is in. Stability is the
 fraction of blocks that stay in the strict Drake simulation (stability.sim.strict_check: 0.25 ms step, 3 s,
-no early stop, every block within 1 cm and 5 degrees throughout), for every method: a build's final verdict
-is already the strict check's; a method whose verdict is not (the end-to-end baseline) is checked again here.
+every block within 1 cm and 5 degrees throughout, stopped early only where it certainly stands), for every
+method: a build's final verdict is already the strict check's; a method whose verdict is not (the end-to-end
+baseline) is checked again here.
 """
 
 from __future__ import annotations

@@ -2,8 +2,8 @@
 where it falls, ground G_{t+1}, until the structure stands or the iterations run out.
 
 Judging: the fast judge first; a structure it finds standing is simulated in Drake with the strict final
-settings (:func:`~stackitup_drake.stability.sim.strict_check`: 0.25 ms, 3 s, no early stop, 1 cm and 5
-degrees), and the blocks that simulation sees move are the ones to repair: what the loop finds standing is
+settings (:func:`~stackitup_drake.stability.sim.strict_check`: 0.25 ms, 3 s, 1 cm and 5 degrees
+throughout, stopped early only where it certainly stands), and the blocks that simulation sees move are the ones to repair: what the loop finds standing is
 what `build` reports, with no second, stricter verdict to fail afterwards.
 Forward: compose the relation models over G_t and refine (:func:`ground_graph`) *faithfully*: the centre
 of mass of an overhanging block is only weakly pulled over its supports, so the visible blocks keep the
@@ -119,9 +119,8 @@ def judge(structure: Structure, library: BlockLibrary) -> Verdict:
     """The fast judge first; what it finds standing is checked in the Drake simulation with the strict final
     settings (strict_check), so that the hidden-support search repairs what the final verdict sees move.
 
-    The strict check runs the full 3 s (no early stop) and costs about as much as the loop's former 0.5 ms
-    simulation plus a strict check of the result in finish() (docs/benchmarks.md, "The strict final check"):
-    the loop simulates only what the LP finds standing, mostly once per build."""
+    The loop simulates only what the LP finds standing, mostly once per build, and a strict check of the
+    result in finish() is then not needed (docs/benchmarks.md, "The strict final check")."""
     start = time.perf_counter()
     fast = lp_stability(structure, library, validate=False)
     if not fast.stable:

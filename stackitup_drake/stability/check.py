@@ -17,8 +17,8 @@ def check_structure(
     structure: Structure | str | Path, library: BlockLibrary | None = None, method: str = "lp"
 ) -> dict[str, Any]:
     """Judge a structure (or a structure file) with the LP ("lp"), the Drake simulation ("sim") or the
-    strict final check that `build` reports ("strict": stability.sim.strict_check, 0.25 ms step, 3 s, no
-    early stop, every block within 1 cm and 5 degrees throughout; about 10x the time of "sim").
+    strict final check that `build` reports ("strict": stability.sim.strict_check, 0.25 ms step, 3 s, every
+    block within 1 cm and 5 degrees throughout, stopped early only where it certainly stands).
 
     Returns {"stable", "stability", "falling", "method", "seconds"}: ``stability`` is the fraction of
     blocks that stay in place, ``falling`` their complement's ids, ``seconds`` the wall time taken.

@@ -94,11 +94,14 @@ def lp_stability(
     density: float = DEFAULT_DENSITY,
     modulus: float = HYDROELASTIC_MODULUS,
     friction: float | None = None,
+    margin: float = 0.0,
     validate: bool = True,
 ) -> LPResult:
     """Judge ``structure`` by static equilibrium; masses from ``library`` types, else ``density``.
     ``modulus`` is the simulator's hydroelastic modulus whose knife edge the LP reproduces, ``friction``
-    its Coulomb friction at the support contacts (default FRICTION; 0: vertical forces only)."""
+    its Coulomb friction at the support contacts (default FRICTION; 0: vertical forces only). ``margin``
+    (m) shrinks every support rectangle by that much more than the knife edge on each side: a structure
+    that stands with it stands with every load at least ``margin`` inside its tipping edges."""
     lo, hi = structure.lo_hi()
     ids = np.array(structure.ids)
     if validate:
@@ -116,7 +119,7 @@ def lp_stability(
         live = supported(contacts, standing)
         carried, load_centre = carried_loads(live, lo, hi, mass)
         line = edge_lines(live, load_centre, n)
-        shrunk = shrink(live, knife_edge_margins(live, lo, hi, carried, load_centre, modulus, line))
+        shrunk = shrink(live, knife_edge_margins(live, lo, hi, carried, load_centre, modulus, line) + margin)
         reach = upward_closure(live, n)
         tower = towers(live, reach, n)
         tipping = tipping_towers(shrunk, load_centre, tower)
@@ -133,7 +136,7 @@ def lp_stability(
             rest, load = condense(shrunk, centre, weight, carried / mass.mean(), load_centre, tower)
             moving = mechanism(rest, centre, load, _judged(standing, collapse, n) & ~tower, lo[:, 2], friction)
         if not moving.any():
-            moving = sway(live, lo, hi, carried, load_centre, modulus, reach, tower, line)
+            moving = sway(live, lo, hi, carried, load_centre, modulus, reach, tower, line, margin)
         if not moving.any():
             break
         collapse = live, moving
@@ -362,7 +365,7 @@ def _depth(contacts: Contacts, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 def sway(
     contacts: Contacts, lo: np.ndarray, hi: np.ndarray, carried: np.ndarray, load_centre: np.ndarray, modulus: float,
-    reach: np.ndarray, tower: np.ndarray, line: np.ndarray | None = None,
+    reach: np.ndarray, tower: np.ndarray, line: np.ndarray | None = None, margin: float = 0.0,
 ) -> np.ndarray:
     """(N,) mask of the blocks above the lowest joint of a tower that sways over (none: it stands).
 
@@ -373,7 +376,7 @@ def sway(
     iff K - G is positive definite, G[i, j] = W h of the higher of two joints one above the other (else 0).
     With a single joint this is the knife-edge margin again; a slender tower of several joints close to
     their margins sways over as a whole, as it does in the simulator. ``line``: the contacts' edge_lines,
-    if already known."""
+    if already known; ``margin``: lp_stability's, taken off the width d of every joint."""
     n = len(lo)
     # Towers only (``tower``, see towers(); ``reach``, upward_closure): where a block rests on several
     # supports, where its load goes depends on the whole structure's equilibrium, which the LP judges.
@@ -387,7 +390,7 @@ def sway(
     # The stiffness of every joint leaning over each of its four edges, (4, J): +x, -x, +y, -y in rows.
     centre = load_centre[upper, :2]
     inside = np.concatenate([contacts.hi[joint] - centre, centre - contacts.lo[joint]], axis=1).T[[0, 2, 1, 3]]
-    stiffness = (np.maximum(inside - KNIFE_EDGE_BASE, 0.0) ** 3 * modulus * np.repeat(line[joint].T, 2, axis=0)
+    stiffness = (np.maximum(inside - KNIFE_EDGE_BASE - margin, 0.0) ** 3 * modulus * np.repeat(line[joint].T, 2, axis=0)
                  / (KNIFE_EDGE_PDELTA**3 * _depth(contacts, lo, hi)[joint]))
     weak = ~(stiffness > coupling.sum(axis=1)).all(axis=1)  # diagonally dominant ones are positive definite
     order = np.argsort(-lo[upper, 2], kind="stable")  # eliminate from the top down

@@ -2,7 +2,8 @@
 MultibodyPlant for ``duration`` seconds (or until every block has been at rest for 0.3 s), and a block
 stays in place if its centre moved less than 1 cm and it turned less than 0.1 rad (5.7 degrees).
 :func:`strict_check` (STRICT_SETTINGS) is the stricter final verdict that `build` reports: half the step,
-3 s without the early stop, every block within 1 cm and 5 degrees throughout.
+3 s, every block within 1 cm and 5 degrees throughout; it stops early only once "it stands" is certain
+(SimSettings.certain_stop: no load near a tipping edge, every block at rest and far inside the tolerances).
 
 Contact, as measured (docs/stability_lp.md, docs/benchmarks.md, benchmarks/judge_agreement.py):
 box-box point contact collapses stacks, so blocks are compliant-hydroelastic boxes on a rigid-hydroelastic
@@ -41,6 +42,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.contacts import support_contacts
+from stackitup_drake.stability.lp import lp_stability
 from stackitup_drake.stability.geometry import (
     DEFAULT_DENSITY,
     HYDROELASTIC_MODULUS,
@@ -88,20 +90,36 @@ class SimSettings:
     # Judge each block by its farthest excursion from its starting pose over the run (sampled every
     # check_interval), not only by where it ends: a block must *stay* within move_tol and turn_tol.
     worst_excursion: bool = False
+    # The strict check's early stop, taken only where "it stands" is certain. Being at rest is no proof on
+    # its own: a block near its knife edge leaves its unstable rest slowly (exponentially). So the run may
+    # stop only if the LP judge finds the structure standing with every support rectangle shrunk by a
+    # further certain_margin (no load near a tipping edge: each block rests in a stable equilibrium), and
+    # then, from certain_after on, once every block has stayed within settle_move and settle_turn over the
+    # last settle_window, within certain_move and certain_turn of its start throughout (a tenth of the
+    # tolerances), and would stay within half the tolerances if it crept on at the last window's pace to
+    # the end of the run (some blocks creep or rock slowly, by tenths of a mm over the 3 s). The verdict is
+    # then the full run's (benchmarks/strict_early_stop.py measures it).
+    certain_stop: bool = False
+    certain_margin: float = 2e-3  # m
+    certain_after: float = 0.5  # s
+    certain_move: float = 1e-3  # m
+    certain_turn: float = float(np.radians(0.5))
 
 
 DEFAULT_SETTINGS = SimSettings()
 
 # The final verdict's settings (strict_check): what `build` reports as stable must also stand in an
 # independent judge's simulation (1 cm and 5 degrees over 2-3 s at 0.5 ms), so this one is stricter than that:
-# half its step, 3 s, every block within 1 cm and 5 degrees of its starting pose throughout, and no early stop: a block near its knife edge leaves its unstable rest slowly
-# (exponentially), so "at rest for 0.3 s" is no proof that it will not tip later; only the full run is.
+# half its step, 3 s, every block within 1 cm and 5 degrees of its starting pose throughout. Not the normal
+# early stop ("at rest for 0.3 s" is no proof that a block near its knife edge will not tip later), only
+# the certain one (certain_stop).
 STRICT_SETTINGS = SimSettings(
     time_step=2.5e-4,
     duration=3.0,
     turn_tol=float(np.radians(5.0)),
     early_stop=False,
     worst_excursion=True,
+    certain_stop=True,
 )
 _RETRIES = 2  # a simulation that blows up runs again with half the step, at most this often
 
@@ -246,6 +264,10 @@ def simulate(
     if not structure.blocks:
         return SimResult(True, 1.0, [], np.zeros(0), np.zeros(0), 0.0, settings=settings)
     asked = settings
+    # Whether an early stop could be certain (SimSettings.certain_stop): every load well inside its edges.
+    may_stop = settings.early_stop or (settings.certain_stop and lp_stability(
+        structure, library, density=settings.density, modulus=settings.hydroelastic_modulus,
+        friction=settings.friction, margin=settings.certain_margin, validate=False).stable)
     for retry in range(_RETRIES + 1):
         meshcat = Meshcat() if html is not None else None
         scene = build_scene(structure, library, settings, meshcat)
@@ -253,7 +275,7 @@ def simulate(
         if meshcat is not None:
             meshcat.StartRecording(set_visualizations_while_recording=False)
         try:
-            position, orientation, worst, trace = _settle(simulator, scene, settings)
+            position, orientation, worst, trace = _settle(simulator, scene, settings, may_stop)
             break
         except RuntimeError as exc:
             # Rarely, a contact solve blows up ("SceneGraph encountered a non-finite value"); a smaller step
@@ -287,20 +309,22 @@ def simulate(
 def strict_check(
     structure: Structure, library: BlockLibrary | None = None, *, validate: bool = True
 ) -> SimResult:
-    """The final verdict: ``simulate`` with STRICT_SETTINGS (0.25 ms step, 3 s, no early stop, every block
-    within 1 cm and 5 degrees of its starting pose throughout the run). `build` reports this verdict in
+    """The final verdict: ``simulate`` with STRICT_SETTINGS (0.25 ms step, 3 s, every block within 1 cm and
+    5 degrees of its starting pose throughout the run, stopped early only where it certainly stands; see
+    SimSettings.certain_stop). `build` reports this verdict in
     structure.json, `stackitup evaluate` scores stability with it, and `stackitup check --sim --strict`
     runs it on any structure file."""
     return simulate(structure, library, STRICT_SETTINGS, validate=validate)
 
 
 def _settle(
-    simulator: Simulator, scene: BlockScene, settings: SimSettings
+    simulator: Simulator, scene: BlockScene, settings: SimSettings, may_stop: bool
 ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray], list]:
-    """Advance to ``settings.duration``, or stop once the blocks are at rest (see SimSettings.early_stop);
-    the blocks' final positions (N, 3) and rotation matrices (N, 3, 3), each block's farthest distance
-    and angle from its starting pose at the checks (every check_interval; zeros unless
-    settings.worst_excursion), and the poses at the start and at every check (SimResult.trace)."""
+    """Advance to ``settings.duration``, or, where ``may_stop``, stop once the blocks are at rest (see
+    SimSettings.early_stop and certain_stop); the blocks' final positions (N, 3) and rotation matrices
+    (N, 3, 3), each block's farthest distance and angle from its starting pose at the checks (every
+    check_interval; zeros unless settings.worst_excursion), and the poses at the start and at every check
+    (SimResult.trace)."""
     context = scene.plant.GetMyContextFromRoot(simulator.get_context())
 
     def poses() -> tuple[np.ndarray, np.ndarray]:
@@ -310,9 +334,11 @@ def _settle(
     start_position, start_rotation = poses()
     trace = [(0.0, start_position, start_rotation)]
     far, turned_most = np.zeros(len(scene.bodies)), np.zeros(len(scene.bodies))
-    if not settings.early_stop and not settings.worst_excursion:
+    if not may_stop and not settings.worst_excursion:
         simulator.AdvanceTo(settings.duration)
         return *poses(), (far, turned_most), []
+    certain = not settings.early_stop  # the strict check's stop: only near the start, see certain_stop
+    stop_after = settings.certain_after if certain else settings.settle_after
     history: list[tuple[float, np.ndarray, np.ndarray]] = []  # poses over the last settle_window seconds
     checks = int(np.ceil(settings.duration / settings.check_interval - 1e-9))
     for k in range(1, checks + 1):
@@ -320,18 +346,30 @@ def _settle(
         simulator.AdvanceTo(t)
         position, rotation = poses()
         trace.append((t, position, rotation))
-        if settings.worst_excursion:
-            far = np.maximum(far, np.linalg.norm(position - start_position, axis=1))
-            turned_most = np.maximum(turned_most, _angles(start_rotation, rotation))
-        if not settings.early_stop:
+        far = np.maximum(far, np.linalg.norm(position - start_position, axis=1))
+        turned_most = np.maximum(turned_most, _angles(start_rotation, rotation))
+        if not may_stop:
             continue
         history = [h for h in history if h[0] >= t - settings.settle_window - 1e-9] + [(t, position, rotation)]
-        if t >= settings.settle_after and history[0][0] <= t - settings.settle_window + 1e-9:
+        if t >= stop_after and history[0][0] <= t - settings.settle_window + 1e-9:
             moved = max(np.linalg.norm(p - position, axis=1).max() for _, p, _ in history)
             turned = max(_angles(r, rotation).max() for _, _, r in history)
-            if moved < settings.settle_move and turned < settings.settle_turn:
+            if moved < settings.settle_move and turned < settings.settle_turn and (
+                    not certain or _certainly_within(settings, t, far.max(), turned_most.max(), moved, turned)):
                 break
+    if not settings.worst_excursion:
+        far, turned_most = np.zeros_like(far), np.zeros_like(turned_most)
     return position, rotation, (far, turned_most), trace
+
+
+def _certainly_within(settings: SimSettings, t: float, far: float, turned_most: float, moved: float,
+                      turned: float) -> bool:
+    """The strict check's stop (certain_stop), given every block at rest: each has stayed within
+    certain_move and certain_turn of its start, and would stay within half the tolerances even if it crept
+    on to the end of the run at the pace of the last settle_window (``moved``, ``turned``)."""
+    creep = (settings.duration - t) / settings.settle_window
+    return (far < settings.certain_move and turned_most < settings.certain_turn
+            and far + creep * moved < settings.move_tol / 2 and turned_most + creep * turned < settings.turn_tol / 2)
 
 
 def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
