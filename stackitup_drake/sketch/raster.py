@@ -21,7 +21,8 @@ Pipeline (every length is relative to the image, the drawing or the measured str
 7. Each hole -> a box out to the stroke centre line (interior grown by half the local stroke width). Holes
    that are small (letters), not rectangular (text, curves), unfilled in a filled sketch, or the gaps
    between pillars closed by a drawn ground line are rejected; thin strips along blocks (edges drawn twice,
-   overlaps) are merged into the blocks or flagged for the reader to judge against the library.
+   overlaps) are merged into the blocks or flagged for the reader to judge against the library, and so are
+   slots between two blocks drawn apart (walled by their sides, closed by an edge of theirs running on).
 8. Outline colour per box: median Lab of the strongest stroke pixels per side, medoid over the sides not
    shared with another block or the ground line.
 
@@ -1480,10 +1481,9 @@ def _select(page: _Page, c: _Candidates) -> tuple[np.ndarray, np.ndarray, np.nda
     tol = _tolerance(c.strokes)
     ground = find_ground_line(page.mask, c.boxes[keep], page.ink.sw)
     idx = np.flatnonzero(keep)
-    # Slots and strips; the ground line takes part as a very wide pseudo-block reaching down past the page.
+    # Strips, then slots; the ground line takes part as a very wide pseudo-block reaching down past the page.
     span = page.mask.shape[1]
     floor = np.array([[-span, ground, 2 * span, ground + span]]) if ground is not None else np.zeros((0, 4))
-    slots = idx[_slots(c.boxes[idx], floor, tol)]
     ext, fills, strokes = c.boxes[idx], c.fills[idx], c.strokes[idx]
     if ground is not None:
         ext = np.vstack([ext, floor])
@@ -1498,29 +1498,30 @@ def _select(page: _Page, c: _Candidates) -> tuple[np.ndarray, np.ndarray, np.nda
     if ground is not None and len(idx) >= 3:
         solid = idx[~strips[idx]]
         idx = np.setdiff1d(idx, solid[_ground_gaps(boxes[solid], ground, tol)])
-    strips[idx] |= _enclosed(boxes[idx], ground, tol)
-    strips[slots] = True
+    strips[idx] |= _slots(boxes[idx], ~strips[idx], floor, tol) | _enclosed(boxes[idx], ground, tol)
     return boxes, idx, strips[idx], ground, filled
 
 
-def _slots(boxes: np.ndarray, floor: np.ndarray, tol: float) -> np.ndarray:
+def _slots(boxes: np.ndarray, solid: np.ndarray, floor: np.ndarray, tol: float) -> np.ndarray:
     """Holes that may be the slot between two neighbours, closed at an end by their edges running on.
 
     Two blocks drawn a little apart leave a slot between them, walled by their sides; where an edge of
     theirs overshoots its corner across the slot (or two edges nearly meet across it, and a gap closing
     joins them), the slot closes and reads as a block. A slot is walled along both its long sides by other
-    boxes' sides (or the ground line ``floor``), each along at least STRIP_COVER_REL of it; it is SLOT_ASPECT
-    times longer than wide (overshoots bridge little); and an end of it lies on the same end of a wall (that
-    wall's edge run on). Such a hole reads exactly like a thin block drawn flush between two others with an
-    end lined up with theirs, so, like a strip, it is flagged for the reader to judge against the library."""
+    blocks' sides (``solid`` boxes: a strip is no block; or the ground line ``floor``), each along at least
+    STRIP_COVER_REL of it; it is SLOT_ASPECT times longer than wide (overshoots bridge little); and an end of
+    it lies on the same end of a wall (that wall's edge run on). Such a hole reads exactly like a thin block
+    drawn flush between two others with an end lined up with theirs, so, like a strip, it is flagged for the
+    reader to judge against the library."""
     walls = np.vstack([boxes, floor])
+    solid = np.append(solid, np.ones(len(floor), bool))
     slot = np.zeros(len(boxes), bool)
     for i, b in enumerate(boxes):
         for end in range(4):  # left, right, top, bottom
             lo, hi, plo, phi = (1, 3, 0, 2) if end >= 2 else (0, 2, 1, 3)  # walls at plo, phi along lo..hi
             if b[hi] - b[lo] < SLOT_ASPECT * (b[phi] - b[plo]):
                 continue
-            others = np.arange(len(walls)) != i
+            others = solid & (np.arange(len(walls)) != i)
             beside = [others & (np.abs(walls[:, phi] - b[plo]) <= tol), others & (np.abs(walls[:, plo] - b[phi]) <= tol)]
             e = (0, 2, 1, 3)[end]  # the end's coordinate
             running_on = (np.abs(walls[beside[0] | beside[1], e] - b[e]) <= tol).any()
