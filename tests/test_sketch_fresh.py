@@ -163,6 +163,22 @@ def test_the_slot_between_two_blocks_drawn_apart_is_no_block(tmp_path, library_i
     assert matched == found == len(truth)
 
 
+@pytest.mark.parametrize("library_index, seed, paper, rotation, page, n_blocks, dimensions, least", [
+    (12, 1473100976, "lined", -1.779, 390, 9, False, 6),  # sketch 034: 5 of 8 read before
+    (13, 957009569, "plain", -6.572, 3055, 8, True, 7),  # sketch 041: 6 of 8 read (and 3 extra) before
+])
+def test_a_post_joined_to_a_gap_beside_it_is_read(tmp_path, library_index, seed, paper, rotation, page, n_blocks,
+                                                   dimensions, least):
+    """Seed 53: a sloppy post whose outline breaks beside the thin gap next to it (an edge traced twice, a
+    neighbour drawn a little apart) is one hole with that gap as drawn; a gap closing cuts the post out, alone,
+    which was taken for that region squared off (as a letter's would be) and dropped. A thin box drawn nearly
+    all along its sides is a post's outline, whatever region it was part of."""
+    lib, path, truth, _ = _draw(tmp_path, library_index, seed, "generator", "sloppy-ink", paper, rotation, page,
+                                n_blocks, label=True, dimensions=dimensions, bench_seed=53)
+    matched, found = _scores(path, lib, truth)
+    assert matched >= least and found - matched <= 1
+
+
 # --- ruled and grid paper (fresh seed 41): a block edge drawn along a printed line stays when the line goes
 
 

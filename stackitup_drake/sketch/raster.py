@@ -123,7 +123,9 @@ SLOT_ASPECT = 2.0
 MIN_SPLIT_DRAWN = 0.75
 MIN_SPLIT_AREA_REL = 0.6  # ... and only into parts covering this fraction of it (not into corner slivers)
 # Inside a region closed at a finer level, a hole keeping more than this fraction of its area is that region
-# squared off by the closing (a circle turned into a box), not a block cut out of it.
+# squared off by the closing (a circle or a letter turned into a box), not a block cut out of it, unless it is a
+# thin box (THIN_ASPECT: a post or a plank; a letter is about as wide as tall) drawn along MIN_SPLIT_DRAWN of
+# each side (a circle's box is drawn only where the circle touches it).
 SQUARED_OFF_REL = 0.7
 # A block interior is at least this many stroke widths on its longer side (letter holes are 1-3 across).
 MIN_LONG_STROKES = 3.0
@@ -693,6 +695,12 @@ def _candidate_holes(mask: np.ndarray, k: int, level: int, min_long: float, sw: 
     return lab, areas, holes
 
 
+def _drawn_thin_box(hole: _Hole) -> bool:
+    """Whether a hole is a thin box (a post or a plank) drawn along nearly all of each side."""
+    iw, ih = hole.interior[2] - hole.interior[0] + 1, hole.interior[3] - hole.interior[1] + 1
+    return max(iw, ih) >= THIN_ASPECT * min(iw, ih) and hole.drawn >= MIN_SPLIT_DRAWN
+
+
 def _context(glyphs, hole: _Hole) -> float:
     """The longer side (px) of the ink component the hole's outline belongs to (the one just left of it)."""
     _, lab, stats, _ = glyphs
@@ -784,9 +792,11 @@ def find_block_holes(mask: np.ndarray, sw: float, image_size: float) -> list[_Ho
             if p in owned:
                 continue
             # Inside a region that was already closed (but no block) only a real split counts: closing
-            # squares off any hole, and must not turn a circle or a letter into a box.
+            # squares off any hole, and must not turn a circle or a letter into a box. A thin box drawn nearly
+            # all along its sides is a post's outline, though: the region was the post joined, through a break
+            # in its outline, to a thin gap beside it (an edge traced twice, a neighbour drawn a little apart).
             if (prev_areas[p] > 0 and areas[l] > SQUARED_OFF_REL * prev_areas[p]
-                    and sum(c in holes for c in kids_of[p]) < 2):
+                    and sum(c in holes for c in kids_of[p]) < 2 and not _drawn_thin_box(h)):
                 continue
             nxt.append((h, l))  # an outline that closed only at this gap size
             new_owned.add(l)
