@@ -215,3 +215,13 @@ def test_a_turned_grid_page_is_deskewed_to_its_rules(tmp_path):
     assert detect_boxes(path).angle_deg == pytest.approx(-8.999, abs=0.15)
     matched, found = _scores(path, lib, truth)
     assert matched == len(truth) and found <= len(truth) + 1
+
+
+def test_the_bowed_rules_of_a_grid_photo_are_no_blocks(tmp_path):
+    """Seed 51, sketch 031 (a 2804 px page; 6 blocks read and 5 more boxes before): the photo bows the grid's
+    major lines by several pixels across the page, more than the row-wise search follows, so their cells came
+    back as blocks. Long hairlines running from margin to margin, three or more of them, are rules."""
+    lib, path, truth, _ = _draw(tmp_path, 10, 1335003367, "floating", "pencil", "grid", -2.075, 2804, 6, arrows=True,
+                                bench_seed=51)
+    matched, found = _scores(path, lib, truth)
+    assert matched == found == len(truth)

@@ -105,6 +105,16 @@ RULE_OVERDRAWN_STROKES, RULE_OVERDRAWN_MIN_PX, RULE_OVERDRAWN_SHARE = 10.0, 15, 
 RULE_ALONG_SHARE = 0.6  # a dash along the rule covers under this share of the rule's band across (a crossing stroke all of it)
 RULE_CORE_PX = 1.0  # grid paper's major lines go by colour only within their own half width (+1 px) of their centre
 RULE_COLOUR_TOL = 0.12  # ink whose colour differs from the rule's by more (per channel, 0..1) is drawn on it
+# Bent rules (a photographed page tilts and bows its printed lines by a degree or more across the page, which
+# the row-wise search cannot follow): straight runs of ink at least this share of the page side long (an
+# opening with a 1 px line: a line a pixel or two thick keeps runs that long up to a slope of ~2 degrees at
+# 1000 px) ...
+BENT_RUN_REL = 0.08
+BENT_STEP_PX = 7  # ... (thickened across by this many pixels first: a tilted hairline steps from row to row)
+BENT_GAP_REL = 0.15  # ... joined across gaps this share of the page side (a faint or glared stretch)
+BENT_SPAN_REL = 0.8  # ... into one line this share of the page side long at least, from margin to margin
+BENT_ACROSS_REL = 0.05  # ... bowing across by at most this share of the page side
+BENT_THICK_STROKES = 1.5  # ... and no thicker than this many stroke widths (a rule is a hairline)
 
 # ---- holes (block interiors)
 # Rectangularity: a hole must overlap its robust box at IoU >= this; a disc (a letter o) gets ~0.8 against
@@ -584,6 +594,49 @@ def remove_ruled_lines(ink: Ink, norm: np.ndarray, by_colour: bool = False) -> t
             removed += 1
         out = m if axis == 0 else np.ascontiguousarray(m.T)
     return out, removed
+
+
+def remove_bent_rules(ink: Ink, mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """Erase printed rules that remove_ruled_lines, which looks along pixel rows, misses because the page
+    photo tilts or bows them; returns (mask, number of rules removed).
+
+    Such a rule is a hairline (BENT_THICK_STROKES) of long straight runs (BENT_RUN_REL of the page side),
+    joined across gaps into one line that runs from margin to margin (BENT_SPAN_REL, RULE_MARGIN_REL)
+    bowing by little (BENT_ACROSS_REL), fainter than the drawing (LONE_RULE_MAX_REL: printed, not drawn);
+    together with the others along either axis, one of at least MIN_RULE_FAMILY such lines (a lone long line
+    is a ground line). A block's edge is far shorter than the page, and one drawn along a rule is stronger
+    than the rules' faint ink: it stays.
+    """
+    found = []  # per axis: (the mask seen along that axis, the rules' pixels there, their count)
+    for axis in (0, 1):  # 0: horizontal rules, 1: vertical rules
+        m = np.ascontiguousarray(mask if axis == 0 else mask.T)
+        side = m.shape[1]
+        # Thickened across first, so that a run survives the steps of a tilted or bowed hairline.
+        thick = cv2.dilate(m, np.ones((BENT_STEP_PX, 1), np.uint8))
+        run = cv2.morphologyEx(thick, cv2.MORPH_OPEN, np.ones((1, max(3, int(BENT_RUN_REL * side))), np.uint8)) & m
+        joined = cv2.dilate(run, np.ones((BENT_STEP_PX, max(3, int(BENT_GAP_REL * side))), np.uint8))
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(joined, connectivity=8)
+        left, span, across = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]
+        pixels = np.bincount(lab[run > 0], minlength=n)
+        edge = RULE_MARGIN_REL * side
+        rules = np.flatnonzero((span >= BENT_SPAN_REL * side) & (left <= edge) & (left + span >= side - edge)
+                               & (across <= BENT_ACROSS_REL * side + BENT_STEP_PX)
+                               & (pixels <= BENT_THICK_STROKES * ink.sw * span))
+        # Printed, not drawn: each line fainter than the drawing (a long plank's edge is as strong as the rest).
+        t = ink.top if axis == 0 else ink.top.T
+        rules = [k for k in rules[rules > 0] if np.median(t[(lab == k) & (run > 0)]) <= LONE_RULE_MAX_REL * ink.level]
+        found.append((m, np.isin(lab, rules) & (run > 0), len(rules)))
+    count = sum(k for _, _, k in found)
+    if count < MIN_RULE_FAMILY:
+        return mask, 0
+    tops = (ink.top, ink.top.T)
+    tv = np.concatenate([tops[axis][on] for axis, (_, on, _) in enumerate(found)])
+    level = float(np.median(tv[tv <= np.percentile(tv, RULE_FAINT_PERCENTILE)]))  # the rules' own faint ink
+    out = mask.copy()
+    for axis, (m, on, _) in enumerate(found):
+        same = on & (tops[axis] <= level + max(RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL * level))
+        (out if axis == 0 else out.T)[same] = 0
+    return out, count
 
 
 def _drawn_along(on: np.ndarray, rule: np.ndarray, sw: float) -> np.ndarray:
@@ -1439,6 +1492,7 @@ def _prepare(path: Path) -> _Page:
     if removed:  # grid paper: the stronger major lines (every fifth) are a family of their own among the ink the
         # first pass left (its rules' rows no longer read as lines), told from the drawing by their colour
         mask, _ = remove_ruled_lines(replace(ink, mask=mask, top=ink.top * mask), norm, by_colour=True)
+    mask, _ = remove_bent_rules(ink, mask)
     if not mask.any():
         raise SketchError(f"{path}: empty page: no drawing found")
     return _Page(norm, score, ink, mask, f, (W, H), float(angle))
