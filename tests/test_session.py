@@ -55,7 +55,9 @@ def test_strict_trace_is_what_the_verdict_judged(tmp_path):
                            Block(1, "cube_l", size, (0.2 * size[0], 0.0, 1.5 * size[2]))])
     sim = strict_check(structure, library)
     assert sim.strict and sim.stable
-    steps = round(STRICT_SETTINGS.duration / STRICT_SETTINGS.check_interval)
+    # sampled every check_interval until the run ended: here early, since it certainly stands (certain_stop)
+    assert STRICT_SETTINGS.certain_after <= sim.simulated_seconds < STRICT_SETTINGS.duration
+    steps = round(sim.simulated_seconds / STRICT_SETTINGS.check_interval)
     assert [round(t / STRICT_SETTINGS.check_interval) for t, _, _ in sim.trace] == list(range(steps + 1))
     np.testing.assert_array_equal(sim.trace[0][1], rest_positions(structure))
     farthest = np.max([np.linalg.norm(p - sim.trace[0][1], axis=1) for _, p, _ in sim.trace], axis=0)
