@@ -225,3 +225,15 @@ def test_the_bowed_rules_of_a_grid_photo_are_no_blocks(tmp_path):
                                 bench_seed=51)
     matched, found = _scores(path, lib, truth)
     assert matched == found == len(truth)
+
+
+def test_the_cells_of_a_hatched_post_are_no_slots(tmp_path):
+    """Seed 43, sketch 022 (17 boxes read for 9, and the structure built from them fell): each cell of a post
+    hatched level lies between two alike cells, so it was flagged as the slot between two blocks drawn apart,
+    judged alone against the library, and kept as a cube. A hole whose neighbours on both sides are its own
+    size is one of a row of alike boxes, not a slot; the cells join into the post again."""
+    lib, path, truth, r = _draw(tmp_path, 0, 1824235550, "trilithons", "sloppy-ink", "plain", -1.3, 2236, 5,
+                                label=True, arrows=True, bench_seed=43)
+    assert r.extras.get("hatched")
+    matched, found = _scores(path, lib, truth)
+    assert found == len(truth) and matched >= len(truth) - 1

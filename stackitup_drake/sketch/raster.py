@@ -129,6 +129,9 @@ MIN_SIDE_DRAWN = 0.6
 # A slot between two blocks closes at its end only where their edges overshoot towards each other: at most two
 # overshoots across, so it is far longer (along the blocks' sides) than wide.
 SLOT_ASPECT = 2.0
+# ... and it is no slot where the boxes on both its sides are its own size (within this share, both ways): then
+# it is one of a row of alike boxes (a hatched post's cells, a stack of equal bricks), not a gap between two blocks.
+SLOT_ALIKE_REL = 0.25
 # A hole that was one block at a finer level splits only along a mostly drawn wall (not an overshoot).
 MIN_SPLIT_DRAWN = 0.75
 MIN_SPLIT_AREA_REL = 0.6  # ... and only into parts covering this fraction of it (not into corner slivers)
@@ -1574,7 +1577,8 @@ def _slots(boxes: np.ndarray, solid: np.ndarray, floor: np.ndarray, tol: float) 
     joins them), the slot closes and reads as a block. A slot is walled along both its long sides by other
     blocks' sides (``solid`` boxes: a strip is no block; or the ground line ``floor``), each along at least
     STRIP_COVER_REL of it; it is SLOT_ASPECT times longer than wide (overshoots bridge little); and an end of
-    it lies on the same end of a wall (that wall's edge run on). Such a hole reads exactly like a thin block
+    it lies on the same end of a wall (that wall's edge run on); and it is not one of a row of boxes its own
+    size (SLOT_ALIKE_REL: hatching's cells, equal bricks). Such a hole reads exactly like a thin block
     drawn flush between two others with an end lined up with theirs, so, like a strip, it is flagged for the
     reader to judge against the library."""
     walls = np.vstack([boxes, floor])
@@ -1587,11 +1591,19 @@ def _slots(boxes: np.ndarray, solid: np.ndarray, floor: np.ndarray, tol: float) 
                 continue
             others = solid & (np.arange(len(walls)) != i)
             beside = [others & (np.abs(walls[:, phi] - b[plo]) <= tol), others & (np.abs(walls[:, plo] - b[phi]) <= tol)]
+            if all(_alike(walls[w], b).any() for w in beside):
+                continue  # one of a row of alike boxes (SLOT_ALIKE_REL)
             e = (0, 2, 1, 3)[end]  # the end's coordinate
             running_on = (np.abs(walls[beside[0] | beside[1], e] - b[e]) <= tol).any()
             slot[i] |= running_on and all(
                 _covered(b[lo], b[hi], walls[w][:, [lo, hi]]) >= STRIP_COVER_REL * (b[hi] - b[lo]) for w in beside)
     return slot
+
+
+def _alike(boxes: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """Which of ``boxes`` (K, 4) are the size of ``box``, within SLOT_ALIKE_REL both ways."""
+    size, sizes = box[2:] - box[:2], boxes[:, 2:] - boxes[:, :2]
+    return (np.abs(sizes - size) <= SLOT_ALIKE_REL * size).all(axis=1)
 
 
 def _enclosed(boxes: np.ndarray, ground: float | None, tol: float) -> np.ndarray:
