@@ -610,7 +610,7 @@ def remove_bent_rules(ink: Ink, mask: np.ndarray) -> tuple[np.ndarray, int]:
     is a ground line). A block's edge is far shorter than the page, and one drawn along a rule is stronger
     than the rules' faint ink: it stays.
     """
-    found = []  # per axis: (the mask seen along that axis, the rules' pixels there, their count)
+    found = []  # per axis: (the top-hat seen along that axis, the rules' pixels there, their count)
     for axis in (0, 1):  # 0: horizontal rules, 1: vertical rules
         m = np.ascontiguousarray(mask if axis == 0 else mask.T)
         side = m.shape[1]
@@ -628,16 +628,15 @@ def remove_bent_rules(ink: Ink, mask: np.ndarray) -> tuple[np.ndarray, int]:
         # Printed, not drawn: each line fainter than the drawing (a long plank's edge is as strong as the rest).
         t = ink.top if axis == 0 else ink.top.T
         rules = [k for k in rules[rules > 0] if np.median(t[(lab == k) & (run > 0)]) <= LONE_RULE_MAX_REL * ink.level]
-        found.append((m, np.isin(lab, rules) & (run > 0), len(rules)))
+        found.append((t, np.isin(lab, rules) & (run > 0), len(rules)))
     count = sum(k for _, _, k in found)
     if count < MIN_RULE_FAMILY:
         return mask, 0
-    tops = (ink.top, ink.top.T)
-    tv = np.concatenate([tops[axis][on] for axis, (_, on, _) in enumerate(found)])
+    tv = np.concatenate([t[on] for t, on, _ in found])
     level = float(np.median(tv[tv <= np.percentile(tv, RULE_FAINT_PERCENTILE)]))  # the rules' own faint ink
     out = mask.copy()
-    for axis, (m, on, _) in enumerate(found):
-        same = on & (tops[axis] <= level + max(RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL * level))
+    for axis, (t, on, _) in enumerate(found):
+        same = on & (t <= level + max(RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL * level))
         (out if axis == 0 else out.T)[same] = 0
     return out, count
 

@@ -42,7 +42,6 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.contacts import support_contacts
-from stackitup_drake.stability.lp import lp_stability
 from stackitup_drake.stability.geometry import (
     DEFAULT_DENSITY,
     HYDROELASTIC_MODULUS,
@@ -51,6 +50,7 @@ from stackitup_drake.stability.geometry import (
     side_overlaps,
     validate_structure,
 )
+from stackitup_drake.stability.lp import lp_stability
 
 TABLE_SIZE = (2.0, 2.0, 0.1)
 TABLE_MARGIN = 0.5  # m of table beyond the outermost block, where toppled blocks land
@@ -337,7 +337,7 @@ def _settle(
     if not may_stop and not settings.worst_excursion:
         simulator.AdvanceTo(settings.duration)
         return *poses(), (far, turned_most), []
-    certain = not settings.early_stop  # the strict check's stop: only near the start, see certain_stop
+    certain = not settings.early_stop  # may_stop without the normal early stop: the certain one (certain_stop)
     stop_after = settings.certain_after if certain else settings.settle_after
     history: list[tuple[float, np.ndarray, np.ndarray]] = []  # poses over the last settle_window seconds
     checks = int(np.ceil(settings.duration / settings.check_interval - 1e-9))
