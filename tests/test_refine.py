@@ -92,3 +92,29 @@ def test_the_registry_says_which_relations_stack_and_which_fix_a_side():
         "left-of": 0, "near-along-x": 0, "horizontal-aligned": 0, "touching-along-x": 0,
         "front-of": 1, "near-along-y": 1, "depth-aligned": 1, "touching-along-y": 1,
     }
+
+
+@pytest.mark.parametrize("use_sketch", [True, False])
+def test_a_tower_taller_than_the_build_site_grounds_whole_and_stands(use_sketch):
+    """Big blocks can draw a tower taller than the 0.5 m build site the models were trained in. It is
+    sampled shrunk into the site and refined in a site grown to hold it: each block rests on the one below,
+    none is crushed into another (seed 96's lighthouses and twin towers fell that way)."""
+    from stackitup_drake.diffusion.sampler import RelationModels
+    from stackitup_drake.grounding.ground import ground_graph
+
+    lib = BlockLibrary.from_dict({"name": "big", "units": "m", "types": {
+        "base": {"size": [0.16, 0.16, 0.08], "color": "#c08a00", "mass": 1.2},
+        "column": {"size": [0.08, 0.15, 0.30], "color": "#00cae3", "mass": 2.0},
+        "cap": {"size": [0.15, 0.08, 0.035], "color": "#940f24", "mass": 0.25},
+    }})
+    types, heights = ["base", "column", "column", "column", "cap"], [0.08, 0.30, 0.30, 0.30, 0.035]
+    tops = np.cumsum(heights)
+    tower = Structure([Block(k, t, lib[t].size, [0.0, 0.0, top - h / 2])
+                       for k, (t, top, h) in enumerate(zip(types, tops, heights))])
+    graph = graph_from_structure(tower)
+    result = ground_graph(graph, lib, RelationModels(), candidates=4, seed=0, use_sketch=use_sketch)
+    lo, hi = result.structure.lo_hi()
+    assert result.satisfaction == 1.0
+    np.testing.assert_allclose(hi[:, 2], tops, atol=1e-6)  # stacked in order, to its full 1.015 m
+    assert np.all(lo[1:, 2] >= hi[:-1, 2] - 1e-6)
+    assert result.stable and lp_stability(result.structure, lib).stable

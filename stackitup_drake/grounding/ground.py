@@ -21,8 +21,11 @@ from stackitup_drake.diffusion.sampler import (
     sample_poses,
 )
 from stackitup_drake.errors import StackitupError
-from stackitup_drake.relations import TABLE, RelationGraph, RelationInstance, pattern_holds, relation_holds
+from stackitup_drake.relations import (
+    GEOMETRIC_RELATIONS, TABLE, RelationGraph, RelationInstance, pattern_holds, relation_holds,
+)
 from stackitup_drake.stability.lp import lp_stability
+from stackitup_drake.synth.generator import WORKSPACE_HI, WORKSPACE_LO, workspace_scale
 
 SKETCH_INIT_LEVEL = 400  # sketch-guided chains start from the sketch's front view noised to this level
 FAITHFUL_COM_WEIGHT = 0.5  # per metre of centre of mass outside its supports: less than moving a block 1 m (1)
@@ -104,6 +107,24 @@ def _sketch_init(graph: RelationGraph, sizes: np.ndarray) -> np.ndarray | None:
     return init
 
 
+def _stack_extent(graph: RelationGraph, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds (lo, hi) a grounding of the graph without a sketch needs at least: as wide and deep as its
+    biggest block, as tall as its tallest chain of supports."""
+    index = {b.id: k for k, b in enumerate(graph.blocks)}
+    supports: dict[int, set[int]] = {k: set() for k in range(len(sizes))}
+    for r in graph.relations:
+        if r.is_pattern:
+            for t in r.top:
+                supports[index[t]] |= {index[b] for b in r.base}
+        elif GEOMETRIC_RELATIONS[r.type].refine.rests and TABLE not in r.args:
+            supports[index[r.args[0]]].add(index[r.args[1]])
+    top = sizes[:, 2].copy()
+    for _ in range(len(sizes)):  # longest path; a cycle (a contradictory graph) stops after N rounds
+        top = np.array([sizes[k, 2] + max((top[j] for j in supports[k]), default=0.0) for k in range(len(sizes))])
+    half = sizes[:, :2].max(axis=0) / 2
+    return np.array([-half[0], -half[1], 0.0]), np.array([half[0], half[1], top.max()])
+
+
 def ground_graph(
     graph: RelationGraph,
     library: BlockLibrary,
@@ -137,10 +158,16 @@ def ground_graph(
         )
     sizes = _sizes(graph, library)
     init = init_m if init_m is not None else (_sketch_init(graph, sizes) if use_sketch else None)
-    samples = sample_poses(
-        models, sizes, _instances(graph), candidates=candidates, levels=levels, langevin_steps=langevin_steps,
-        seed=seed, init_m=init, init_level=init_level if init is not None else None,
+    # The models know the build site's scale. Relations and stability patterns are scale-free, so a
+    # structure too big for the site is sampled shrunk into it, and refined in a site grown to hold it.
+    lo, hi = (init - sizes / 2, init + sizes / 2) if init is not None else _stack_extent(graph, sizes)
+    scale = workspace_scale(lo, hi)
+    samples = scale * sample_poses(
+        models, sizes / scale, _instances(graph), candidates=candidates, levels=levels,
+        langevin_steps=langevin_steps, seed=seed, init_m=None if init is None else init / scale,
+        init_level=init_level if init is not None else None,
     )
+    site = (WORKSPACE_LO * scale, WORKSPACE_HI * scale)
     ids = [b.id for b in graph.blocks]
     floating = {}
     if faithful:  # blocks the sketch shows resting on nothing stay where drawn
@@ -162,7 +189,8 @@ def ground_graph(
             for k, x in drawn_x.items():
                 target[k, 0] = x
         positions = refine(sample, sizes, graph.relations, ids, floating=floating, hidden=hidden,
-                           com_weight=FAITHFUL_COM_WEIGHT if faithful else SLACK_WEIGHT, target_m=target)
+                           com_weight=FAITHFUL_COM_WEIGHT if faithful else SLACK_WEIGHT, target_m=target,
+                           workspace=site)
         structure = Structure([
             Block(b.id, b.type, sizes[k], positions[k], hidden=b.hidden) for k, b in enumerate(graph.blocks)
         ])

@@ -267,6 +267,7 @@ def refine(
     com_weight: float = SLACK_WEIGHT, floating: dict[int, float] | None = None,
     hidden: set[int] | frozenset = frozenset(),
     target_m: np.ndarray | None = None,
+    workspace: tuple[np.ndarray, np.ndarray] = (WORKSPACE_LO, WORKSPACE_HI),
 ) -> np.ndarray:
     """Nearest positions (N, 3) to ``sample_m`` that satisfy ``relations`` (RelationInstance objects
     over block ids ``ids``, default 0..N-1) and physics as described in the module docstring.
@@ -278,7 +279,8 @@ def refine(
     to fill the gap under them. A block resting on any of the ``hidden`` block ids (supports the sketch
     does not show, free to move) always gets the full centre-of-mass weight: that is what they are for.
     ``target_m`` (N, 3), when given, is what the positions are kept near instead of the sample (the
-    sample still makes the discrete choices: sides, order, which edges align)."""
+    sample still makes the discrete choices: sides, order, which edges align). ``workspace`` (lo, hi) is
+    the build site every block must lie in."""
     sample = np.asarray(sample_m, dtype=float).copy()
     sizes = np.asarray(sizes_m, dtype=float)
     n = len(sample)
@@ -310,8 +312,8 @@ def refine(
         else:
             P.eq(P.lo(i, Z), soft=True)  # nothing under it in the graph: on the table
         for a in range(3):  # inside the workspace
-            P.ge(P.lo(i, a) - WORKSPACE_LO[a], soft=False)
-            P.le(P.hi(i, a) - WORKSPACE_HI[a], soft=False)
+            P.ge(P.lo(i, a) - workspace[0][a], soft=False)
+            P.le(P.hi(i, a) - workspace[1][a], soft=False)
     related = {tuple(sorted((index[a], index[b]))) for r in relations for a in r.args for b in r.args
                if a != TABLE and b != TABLE and a != b}
     implied = _implied_sides(relations, index)

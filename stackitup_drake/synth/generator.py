@@ -34,6 +34,16 @@ _TOUCH = 1e-9  # overlaps below this count as touching, not interpenetrating
 _SAFE = 0.006  # keep COMs and support edges this far inside (beyond the LP's 2.5 mm knife edge)
 ROBUST_MARGIN = 0.25  # a new tier must keep its relations under nudges of this fraction of EPS_REL
 _GROUP_RELATIONS = [n for n, r in GEOMETRIC_RELATIONS.items() if r.kind == "group"]
+SITE_ROOM = 1.2  # a structure bigger than the build site grows it to hold the structure with this to spare
+
+
+def workspace_scale(lo: np.ndarray, hi: np.ndarray, room: float = SITE_ROOM) -> float:
+    """1, or the factor by which the build site must grow about the table centre to hold the boxes
+    ``lo``..``hi`` (arrays (..., 3), metres) with ``room`` (a factor) to spare. A sketch of tall or wide
+    blocks can draw a structure bigger than the site: the site grows to hold it rather than crush it."""
+    lo, hi = np.atleast_2d(lo).min(axis=0), np.atleast_2d(hi).max(axis=0)
+    ratio = max(float(np.max(hi / WORKSPACE_HI)), float(np.max(lo[:2] / WORKSPACE_LO[:2])))
+    return max(1.0, room * ratio)
 
 
 @dataclass
