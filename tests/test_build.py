@@ -188,6 +188,29 @@ def test_hidden_block_behind_visible_ones_is_not_shown(dev_library):
     assert shown_area(Structure([front, beside]), {1}) == pytest.approx(0.03 * 0.03, rel=0.1)
 
 
+def test_a_pillar_reaches_the_table_beside_a_block_too_short_to_build_on():
+    """A beam on a post carries a weight at its far end, over a stub too short to reach it: no column of
+    library blocks fills the gap above the stub, and a pillar under the beam's centre leaves the weight
+    overhanging. A post flush beside the stub stands on the table and holds the beam (seed 96, sketch 119:
+    a twin tower whose right-hand post was missed)."""
+    lib = BlockLibrary.from_dict({"name": "posts", "units": "m", "types": {
+        "post": {"size": [0.03, 0.05, 0.30], "color": "#ff0000", "mass": 0.3},
+        "stub": {"size": [0.03, 0.05, 0.17], "color": "#00ff00", "mass": 0.17},
+        "beam": {"size": [0.30, 0.05, 0.03], "color": "#0000ff", "mass": 0.3},
+        "weight": {"size": [0.06, 0.05, 0.06], "color": "#ffff00", "mass": 2.0}}})
+    structure = Structure([
+        _block(0, lib, "post", [-0.15, -0.025, 0.0]), _block(1, lib, "beam", [-0.15, -0.025, 0.30]),
+        _block(2, lib, "stub", [0.12, -0.025, 0.0]), _block(3, lib, "weight", [0.09, -0.025, 0.33]),
+    ])
+    verdict = lp_stability(structure, lib)
+    assert 1 in verdict.falling
+    repaired, repairs = SupportSearch(lib, 4).repair_all(structure, verdict.falling)
+    assert lp_stability(repaired, lib).stable
+    pillar = [b for b in repaired.blocks if b.hidden]
+    assert [b.type for b in pillar] == ["post"] and pillar[0].lo[2] == pytest.approx(0.0)
+    assert pillar[0].hi[0] == pytest.approx(0.12)  # flush beside the stub, under the beam's loaded end
+
+
 def test_no_repair_when_the_library_cannot_fill_the_gap():
     lib = BlockLibrary.from_dict({"name": "cubes", "units": "m", "types": {
         "cube": {"size": [0.05, 0.05, 0.05], "color": "#ff0000", "mass": 0.1}}})

@@ -25,9 +25,10 @@ import numpy as np
 from stackitup_drake.blocks import X, Y, Z, Block, BlockLibrary, Structure
 from stackitup_drake.contacts import CONTACT_TOL, contact_area, footprint_overlaps, resting_on
 from stackitup_drake.stability.lp import lp_stability
-from stackitup_drake.synth.generator import WORKSPACE_HI, WORKSPACE_LO
+from stackitup_drake.synth.generator import WORKSPACE_HI, WORKSPACE_LO, workspace_scale
 
 HEIGHT_TOL = 1e-3  # a column fills a gap when its height matches to within this (m)
+PILLAR_OVERLAP = 1 / 3  # a pillar beside a block below holds at least this share of the block it supports
 # A proposed hidden block may touch the structure but not overlap it at all (a stricter test than the
 # judges' interpenetration tolerance: a hidden block is placed exactly, never rounded).
 OVERLAP_TOL = 1e-6
@@ -86,7 +87,9 @@ def _floor(lo: np.ndarray, hi: np.ndarray, foot_lo: np.ndarray, foot_hi: np.ndar
 
 
 def _collides(lo: np.ndarray, hi: np.ndarray, b_lo: np.ndarray, b_hi: np.ndarray) -> bool:
-    if np.any(b_lo < np.asarray(WORKSPACE_LO) - 1e-9) or np.any(b_hi > np.asarray(WORKSPACE_HI) + 1e-9):
+    """b_lo..b_hi leaves the build site (grown to hold the structure lo..hi) or interpenetrates a block."""
+    site = workspace_scale(lo, hi) if len(lo) else 1.0
+    if np.any(b_lo < WORKSPACE_LO * site - 1e-9) or np.any(b_hi > WORKSPACE_HI * site + 1e-9):
         return True
     if not len(lo):
         return False
@@ -188,13 +191,20 @@ class SupportSearch:
 
     def _pillars(self, lo, hi, k):
         """Columns of one or two blocks whose top meets block k's bottom: under either end, under its
-        centre; flush with its back, centred, or flush with its front."""
+        centre, or flush beside a block below it (where the floor under k steps, a column can reach down
+        past it); flush with its back, centred, or flush with its front."""
         top_z = lo[k, Z]
         if top_z <= CONTACT_TOL:
             return
         kind = "pillar" if _supports(lo, hi, k) else "fill"
+        below = [j for j in np.flatnonzero(footprint_overlaps(lo, hi, lo[k], hi[k]))
+                 if j != k and hi[j, Z] <= top_z + OVERLAP_TOL]
         for name, size in self.types:
-            xs = {lo[k, X] + size[X] / 2, hi[k, X] - size[X] / 2, (lo[k, X] + hi[k, X]) / 2}
+            half = size[X] / 2
+            xs = {lo[k, X] + half, hi[k, X] - half, (lo[k, X] + hi[k, X]) / 2}
+            reach = PILLAR_OVERLAP * min(size[X], hi[k, X] - lo[k, X])  # the least it holds of k
+            xs |= {x for j in below for x in (lo[j, X] - half, hi[j, X] + half)
+                   if lo[k, X] - half + reach - 1e-9 <= x <= hi[k, X] + half - reach + 1e-9}
             ys = [hi[k, Y] - size[Y] / 2, (lo[k, Y] + hi[k, Y]) / 2, lo[k, Y] + size[Y] / 2]
             for x, y in itertools.product(sorted(xs), ys):
                 centre = np.array([x, y])
