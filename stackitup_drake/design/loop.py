@@ -30,6 +30,7 @@ from stackitup_drake.design.hidden import SupportSearch
 from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.defaults import CANDIDATES, MAX_ITERATIONS, SEED
 from stackitup_drake.grounding.ground import GroundingResult, ground_graph, relation_satisfaction
+from stackitup_drake.grounding.refine import SLACK_WEIGHT
 from stackitup_drake.relations import TABLE, RelationGraph
 from stackitup_drake.relations.graph import GraphBlock, graph_from_structure
 from stackitup_drake.stability.lp import lp_stability
@@ -37,6 +38,9 @@ from stackitup_drake.stability.sim import SimResult, strict_check
 
 FAITHFUL_INIT_LEVEL = 150  # the first grounding starts from the sketch's layout noised to this level
 REGROUND_LEVEL = 50  # the next grounding starts from the repaired layout noised to this diffusion level
+# The last resort is there to stand: a centre of mass outside its supports costs ten times a relation broken
+# by as much, so a block the sketch draws off its support's end moves back on (seed 96, sketch 256).
+LAST_RESORT_COM_WEIGHT = 10 * SLACK_WEIGHT
 
 
 @dataclass
@@ -111,8 +115,9 @@ def ground_request(request: GroundingRequest, library: BlockLibrary, models: Rel
                    candidates: int = CANDIDATES) -> GroundingResult:
     """The forward step: ground G_t as the request says."""
     level = {} if request.init_level is None else {"init_level": request.init_level}
+    stand = {"com_weight": LAST_RESORT_COM_WEIGHT} if request.last_resort else {}
     return ground_graph(request.graph, library, models, candidates=candidates, seed=request.seed,
-                        faithful=request.faithful, init_m=request.init_m, **level)
+                        faithful=request.faithful, init_m=request.init_m, **level, **stand)
 
 
 def judge(structure: Structure, library: BlockLibrary) -> Verdict:

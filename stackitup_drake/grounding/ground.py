@@ -137,6 +137,7 @@ def ground_graph(
     faithful: bool = False,
     init_m: np.ndarray | None = None,
     init_level: int = SKETCH_INIT_LEVEL,
+    com_weight: float | None = None,
 ) -> GroundingResult:
     """Sample ``candidates`` pose sets for the graph, refine each, and keep the best: stable first, then
     the most relations satisfied.
@@ -147,7 +148,9 @@ def ground_graph(
     stays, for hidden supports to fix.
 
     Chains start from ``init_m`` (N, 3 centroids) noised to ``init_level`` when given, else from the
-    sketch's front view when every block has a sketch box and ``use_sketch``, else from pure noise."""
+    sketch's front view when every block has a sketch box and ``use_sketch``, else from pure noise.
+    ``com_weight`` (per metre of a centre of mass outside its supports) overrides the refinement's default:
+    FAITHFUL_COM_WEIGHT when ``faithful``, else a relation's SLACK_WEIGHT."""
     if not graph.blocks:
         raise StackitupError("the graph has no blocks to ground")
     models = models or RelationModels()
@@ -181,6 +184,7 @@ def ground_graph(
     hidden = {b.id for b in graph.blocks if b.hidden}
     drawn_x = {k: (b.box_m[0] + b.box_m[2]) / 2 for k, b in enumerate(graph.blocks)
                if faithful and b.box_m is not None and not b.hidden}
+    weight = com_weight if com_weight is not None else (FAITHFUL_COM_WEIGHT if faithful else SLACK_WEIGHT)
     best, report = None, []
     for sample in samples:
         target = None
@@ -189,7 +193,7 @@ def ground_graph(
             for k, x in drawn_x.items():
                 target[k, 0] = x
         positions = refine(sample, sizes, graph.relations, ids, floating=floating, hidden=hidden,
-                           com_weight=FAITHFUL_COM_WEIGHT if faithful else SLACK_WEIGHT, target_m=target,
+                           com_weight=weight, target_m=target,
                            workspace=site)
         structure = Structure([
             Block(b.id, b.type, sizes[k], positions[k], hidden=b.hidden) for k, b in enumerate(graph.blocks)

@@ -179,9 +179,11 @@ class _Problem:
 
     def com_over(self, i: int, supports: list[int]) -> None:
         """The centre of mass of i and its load over the supports' extent (the extreme supports of the
-        sample), with a margin; at the full weight when a support is hidden (free to move, and there to
+        sample), with a margin; at least the full weight when a support is hidden (free to move, and there to
         hold i)."""
-        weight = SLACK_WEIGHT if any(j in self.hidden_rows for j in supports) else self.com_weight
+        weight = self.com_weight
+        if any(j in self.hidden_rows for j in supports):
+            weight = max(weight, SLACK_WEIGHT)
         for a in (X, Y):
             left = min(supports, key=lambda j: self.p[j, a] - self.s[j, a] / 2)
             right = max(supports, key=lambda j: self.p[j, a] + self.s[j, a] / 2)
