@@ -48,6 +48,18 @@ def test_hatched_blocks_are_read_whole(tmp_path, library_index, seed, source, ro
     assert matched == found == len(truth)
 
 
+def test_slanted_hatching_in_the_outlines_own_pen_is_read(tmp_path):
+    """Seed 97, sketch 028: a block hatched at 45 degrees with the outline's own pen, the lines touching each
+    other and stopping short of a sloppy outline, so the cells between them break into pieces and no family of
+    cells makes up the block, which was missed whole. With the lines at the hatching's own angle taken away and
+    the outline's long level and upright strokes kept, the outline closes the block."""
+    lib, path, truth, r = _draw(tmp_path, 10, 1757466202, "floating", "sloppy-ink", "plain", 1.231, 885, 5,
+                                bench_seed=97)
+    assert r.extras.get("hatched")
+    matched, found = _scores(path, lib, truth)
+    assert matched == found == len(truth) == 2
+
+
 @pytest.mark.parametrize("library_index, seed, source, style, rotation, page, n_blocks, label, dimensions", [
     (11, 704143257, "overhang", "sloppy-ink", -3.19, 777, 8, True, False),  # sketch 000: 4 of 10 boxes right
     (6, 203846354, "generator", "sloppy", 8.275, 1959, 3, False, True),  # sketch 007: 3 of 6 right

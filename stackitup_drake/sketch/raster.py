@@ -201,6 +201,16 @@ HATCH_CELL_OVERLAP = 0.5  # a family lying this much inside a larger one found b
 HATCH_CELL_LEVELS = 3  # the cells are looked for at the first gap-closing sizes (hatch lines stop short of the outline)
 HATCH_CELL_MAX_AREA_REL = 0.25  # a cell is at most this share of the page (not the paper around a frame)
 HATCH_CELL_CLOSE_DEG = (0.0, 45.0, 90.0, 135.0)  # ... by a square, and by lines along the hatching
+# Slanted hatching drawn with the outline's own pen, touching itself so that its cells break into pieces: the
+# hatch lines are the ink an opening by a line at their own angle (HATCH_SLANT_STROKES stroke widths long, and
+# HATCH_SLANT_SPREAD_DEG either side for a hand's uneven lines) keeps. With them taken away and the long level and
+# upright strokes (HATCH_AXIS_STROKES stroke widths: the outline, where the lines crossed it) put back, the
+# outline closes one hole; it is a hatched block where at least HATCH_MIN_LINES parallel lines,
+# HATCH_SLANT_MIN_DEG or more off level and upright, lie inside it. The stroke width is the mask's own: the
+# page's, measured on the rough first threshold, can be half of it.
+HATCH_SLANT_STROKES, HATCH_AXIS_STROKES = 3.0, 6.0
+HATCH_SLANT_SPREAD_DEG = (-6.0, -3.0, 0.0, 3.0, 6.0)
+HATCH_SLANT_MIN_DEG = 20.0
 
 # ---- per box
 LOCAL_STROKE_PERCENTILE = 90  # an outline's width: its ridge's 90th percentile (the core, not thin ends)
@@ -939,7 +949,8 @@ def _thin_lines(thin: np.ndarray, dist: np.ndarray, sw: float) -> np.ndarray:
 
 
 def _hatched(lines: np.ndarray, interior: np.ndarray, outline: float, sw: float) -> bool:
-    """Whether at least HATCH_MIN_LINES parallel thin lines at distinct offsets lie inside an interior."""
+    """Whether at least HATCH_MIN_LINES parallel thin lines at distinct offsets lie inside an interior (any
+    line counts as thin for an infinite ``outline``)."""
     x0, y0, x1, y1 = interior
     m = sw  # a hatch line reaches the outline's inner edge, at most a stroke width past the interior
     sel = lines[(lines[:, 3] >= x0 - m) & (lines[:, 5] <= x1 + m) & (lines[:, 4] >= y0 - m) & (lines[:, 6] <= y1 + m)
@@ -985,6 +996,17 @@ def _with_hatched_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
             h.hatched = True
             holes = [x for x, p in zip(holes, pieces) if not p] + [h]
             added.append(h)
+    for h in _slanted_hatching(page, dist):
+        base = np.array([x.interior for x in holes]).reshape(-1, 4)
+        if h.small or (len(base) and (iou_boxes(h.interior[None], base) >= LAYER_SAME_IOU).any()):
+            continue  # closed as drawn, or with thinner hatching opened away
+        if any(_inside_share(a.interior[None], h.interior)[0] >= LAYER_PIECE_INSIDE for a in added):
+            continue
+        areas = np.array([x.area for x in holes])
+        pieces = (_inside_share(base, h.interior) >= LAYER_PIECE_INSIDE) & (areas < LAYER_PIECE_AREA * h.area)
+        h.hatched = True
+        holes = [x for x, p in zip(holes, pieces) if not p] + [h]
+        added.append(h)
     for h in sorted(_hatch_families(page), key=lambda x: -x.area):
         base = np.array([x.interior for x in holes]).reshape(-1, 4)
         if len(base) and (iou_boxes(h.interior[None], base) >= LAYER_SAME_IOU).any():
@@ -999,6 +1021,32 @@ def _with_hatched_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
         holes = [x for x, p in zip(holes, pieces) if not p] + [h]
         added.append(h)
     return holes
+
+
+def _axis_strokes(mask: np.ndarray, k: int) -> np.ndarray:
+    """The ink of level and upright strokes at least k pixels long."""
+    return (cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((1, k), np.uint8))
+            | cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, 1), np.uint8)))
+
+
+def _slanted_hatching(page: "_Page", dist: np.ndarray) -> list[_Hole]:
+    """Holes closed by an outline once the slanted hatching in its own pen is taken away (see
+    HATCH_SLANT_STROKES), with that hatching inside them, largest first."""
+    sw = max(page.ink.sw, stroke_width(page.mask))
+    short = int(math.ceil(HATCH_SLANT_STROKES * sw)) | 1
+    off = page.mask & (1 - cv2.dilate(_axis_strokes(page.mask, short), np.ones((3, 3), np.uint8)))
+    lines = _thin_lines(_drop_specks(off, sw), dist, sw)
+    lines = lines[np.minimum(lines[:, 2] % 90.0, 90.0 - lines[:, 2] % 90.0) >= HATCH_SLANT_MIN_DEG]
+    if len(lines) < HATCH_MIN_LINES:
+        return []
+    angle = float(np.median(lines[:, 2]))
+    hatching = np.zeros_like(page.mask)
+    for spread in HATCH_SLANT_SPREAD_DEG:
+        hatching |= cv2.morphologyEx(page.mask, cv2.MORPH_OPEN, _line_kernel(short, angle + spread))
+    outline = ((page.mask & (1 - cv2.dilate(hatching, np.ones((3, 3), np.uint8))))
+               | _axis_strokes(page.mask, int(math.ceil(HATCH_AXIS_STROKES * sw)) | 1))
+    return [h for h in sorted(_holes_in_drawing(outline, page.ink.sw), key=lambda x: -x.area)
+            if _hatched(lines, h.interior, math.inf, page.ink.sw)]
 
 
 def _cell_shapes(lab: np.ndarray, stats: np.ndarray, labels: np.ndarray) -> dict[int, tuple]:
