@@ -208,6 +208,17 @@ def test_an_edge_drawn_along_a_grid_line_survives_its_removal(tmp_path, library_
     assert matched >= least and found - matched <= 2
 
 
+def test_the_stronger_stretches_of_a_rule_go_with_it(tmp_path):
+    """Seed 97, sketch 081: the photo's light makes each rule of the lined page stronger in stretches than its
+    faintest quarter, whose level decides what is the rule's. The stretches left behind joined a post and a
+    block across the paper between them into a box of empty paper (8 boxes for 7). Ink of the rule's colour
+    still faint beside the drawing's is the rule's."""
+    lib, path, truth, _ = _draw(tmp_path, 14, 2053293734, "generator", "sloppy-ink", "lined", -7.008, 666, 9,
+                                bench_seed=97)
+    matched, found = _scores(path, lib, truth)
+    assert matched == found == len(truth)
+
+
 def test_an_edge_drawn_just_off_a_major_grid_line_survives(tmp_path):
     """Seed 54, sketch 042 (both slabs missed before): grid paper's major lines go by their colour alone, and
     took every pixel of their band, a faint pencil edge drawn a pixel or two beside the line with them. Only

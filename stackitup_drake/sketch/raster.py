@@ -97,7 +97,10 @@ RULE_EVEN_SHARE = 0.6  # ... for at least this share of the spacings (a block ed
 MIN_RULE_PIXELS = 10  # ink pixels a rule needs for its level and colour to be measured
 RULE_FAINT_PERCENTILE = 25  # a rule's own level and colour: its faintest quarter (block ink on it is stronger)
 LONE_RULE_MAX_REL = 0.6  # a lone vertical line fainter than this fraction of the drawing's ink is a margin rule
-RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL = 0.05, 0.5  # ink above the rule's level by more is drawn on it
+RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL = 0.05, 0.5  # ink above the rule's level by more is drawn on it ...
+# ... unless it is still this faint beside the drawing's ink: a photo's light makes a rule's strength vary along
+# it, and the stronger stretches of a rule left behind join two blocks into a box of empty paper (seed 97, 081)
+RULE_INK_SHARE = 0.3
 # A rule's stretch whose drawn-over dashes (ink stronger or of another colour than the rule) cover this share of a window
 # of RULE_OVERDRAWN_STROKES stroke widths (at least RULE_OVERDRAWN_MIN_PX) is a block edge along the line; a
 # stroke crossing the line keeps about one stroke width of a window, far less.
@@ -599,7 +602,8 @@ def remove_ruled_lines(ink: Ink, norm: np.ndarray, by_colour: bool = False) -> t
                 offset = np.arange(rows.start, rows.stop) - float(g.mean())
                 same &= (np.abs(offset) <= half)[:, None]
             else:
-                same = ((t[rows] <= rule_level + max(RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL * rule_level))
+                same = ((t[rows] <= max(rule_level + max(RULE_LEVEL_MARGIN, RULE_LEVEL_MARGIN_REL * rule_level),
+                                        RULE_INK_SHARE * ink.level))
                         & (d <= RULE_COLOUR_TOL))
             if not by_colour:  # (the colour pass: a major line's own strength and colour vary along it)
                 same[:, _drawn_along(m[rows] > 0, same, ink.sw)] = False
