@@ -48,6 +48,16 @@ def test_hatched_blocks_are_read_whole(tmp_path, library_index, seed, source, ro
     assert matched == found == len(truth)
 
 
+def test_an_open_corner_where_both_strokes_stop_short_is_closed(tmp_path):
+    """Seed 97, sketch 060: a cube on a plank whose top edge and left side both stop short of their corner.
+    Closing with a square, of any size, cannot bridge that gap (a square outside the corner touches neither
+    stroke), so the cube was missed. The level and upright strokes run on along themselves cross there."""
+    lib, path, truth, _ = _draw(tmp_path, 1, 1267149431, "arch", "tablet-ink", "screen", 3.077, 2496, 7,
+                                bench_seed=97)
+    matched, found = _scores(path, lib, truth)
+    assert matched == found == len(truth) == 4
+
+
 def test_slanted_hatching_in_the_outlines_own_pen_is_read(tmp_path):
     """Seed 97, sketch 028: a block hatched at 45 degrees with the outline's own pen, the lines touching each
     other and stopping short of a sloppy outline, so the cells between them break into pieces and no family of

@@ -158,6 +158,7 @@ MIN_AREA_REL = 0.004
 # Gap-closing sizes as fractions of the image size (sqrt of its area); 0 = no closing. 2.4 % closes gaps of
 # about 10 px in a 400 x 360 px scan; the coarser levels only matter for very sloppy corners.
 CLOSE_LEVELS = (0.0, 0.006, 0.012, 0.018, 0.024, 0.03, 0.04, 0.05)
+EXTEND_STROKES = 4.0  # a stroke this many stroke widths long has a direction to run on along (see _extended_strokes)
 
 # ---- colour layers (coloured sketches): each outline colour's strokes alone, where blocks drawn over one
 # another cut each other's interiors into pieces (a tilted plank across the tops of the crates it rests on)
@@ -730,8 +731,20 @@ def _main_run(counts: np.ndarray) -> tuple[int, int]:
     return lo, hi
 
 
-def _candidate_holes(mask: np.ndarray, k: int, level: int, min_long: float, sw: float):
-    """Holes at one gap-closing size k.
+def _extended_strokes(mask: np.ndarray, reach: int, sw: float) -> np.ndarray:
+    """The level and upright strokes (EXTEND_STROKES stroke widths long at least) run on along their own
+    direction by ``reach`` pixels at each end. A square's closing fills a gap where one stroke overshoots the
+    corner, but not an open corner where both stop short of it: there a square placed outside the corner
+    touches neither. Run on, the two strokes cross."""
+    k = int(math.ceil(EXTEND_STROKES * sw)) | 1
+    level = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((1, k), np.uint8))
+    upright = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, 1), np.uint8))
+    return (cv2.dilate(level, np.ones((1, 2 * reach + 1), np.uint8))
+            | cv2.dilate(upright, np.ones((2 * reach + 1, 1), np.uint8)))
+
+
+def _candidate_holes(mask: np.ndarray, k: int, level: int, min_long: float, sw: float, extend: bool = False):
+    """Holes at one gap-closing size k (with the strokes also run on by k / 2 where ``extend``).
 
     Returns (labels, areas per label, {label: hole}) where the dict holds the holes that look like block
     interiors: big enough, rectangular, and (when gaps had to be closed) with each side mostly drawn.
@@ -739,6 +752,8 @@ def _candidate_holes(mask: np.ndarray, k: int, level: int, min_long: float, sw: 
     m = mask
     if k >= 2:
         m = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _square(k))
+    if extend:
+        m = m | _extended_strokes(mask, k // 2, sw)
     lab, stats = _holes(m)
     areas = stats[:, cv2.CC_STAT_AREA]
     small_long = max(MIN_LONG_PX, SMALL_LONG_STROKES * sw)
@@ -826,11 +841,13 @@ def find_block_holes(mask: np.ndarray, sw: float, image_size: float) -> list[_Ho
     """
     min_long = max(MIN_LONG_PX, MIN_LONG_STROKES * sw)
     ks = sorted({max(0, int(round(f * image_size))) | (1 if f > 0 else 0) for f in CLOSE_LEVELS})
+    # the last level runs the strokes on as well: it closes the open corners no square closes (_extended_strokes)
+    steps = [(k, False) for k in ks] + [(ks[-1], True)]
     chosen: list[tuple[_Hole, int | None]] = []  # (representative hole, its component at the current level)
     owned: set[int] = set()  # components at the current level that descend from a chosen hole
     prev_lab = None
-    for level, k in enumerate(ks):
-        lab, areas, holes = _candidate_holes(mask, k, level, min_long, sw)
+    for level, (k, extend) in enumerate(steps):
+        lab, areas, holes = _candidate_holes(mask, k, level, min_long, sw, extend)
         if prev_lab is None:
             chosen = [(h, h.label) for h in holes.values()]
             owned = set(holes)
