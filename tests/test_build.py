@@ -211,6 +211,33 @@ def test_a_pillar_reaches_the_table_beside_a_block_too_short_to_build_on():
     assert pillar[0].hi[0] == pytest.approx(0.12)  # flush beside the stub, under the beam's loaded end
 
 
+def test_a_last_resort_that_falls_with_hidden_blocks_runs_once_more_on_the_drawn_blocks(dev_library):
+    """Seed 96, sketch 067: a misread temple whose hidden blocks could not make it stand, not even in the last
+    resort that lets blocks move. The loop then grounds the sketch's own graph once more, from the sketch, and
+    keeps that if it stands, with its own graph."""
+    import time
+    from dataclasses import replace
+
+    from stackitup_drake.design.loop import ForwardBackward, GroundingRequest, Verdict, with_hidden_supports
+    from stackitup_drake.relations import ALL_RELATIONS, graph_from_structure
+
+    lib = dev_library
+    drawn = Structure([_block(0, lib, "column", [-0.085, -0.015, 0.0]), _block(1, lib, "board", [-0.07, -0.025, 0.1])])
+    g0 = graph_from_structure(drawn)
+    with_pillar = Structure([*drawn.blocks, _block(2, lib, "column", [0.05, 0.03, 0.0], hidden=True)])
+    g1 = with_hidden_supports(g0, with_pillar, set(ALL_RELATIONS))
+    policy = ForwardBackward(lib, frozenset(ALL_RELATIONS), seed=3, max_iterations=1)
+    state = replace(policy.start(g0), request=GroundingRequest(g1, 4, False, None, None, 1, last_resort=True))
+    after = policy.advance(state, with_pillar, Verdict(False, [1], "fast"), time.perf_counter())
+    assert after.run is None
+    assert after.request.bare and after.request.graph is g0 and after.request.init_m is None
+    done = policy.advance(after, drawn, Verdict(True, [], "simulation"), time.perf_counter())
+    assert done.run.stable and done.run.structure is drawn and done.run.graph is g0
+    # a bare last resort that falls too ends the loop: the iteration with the fewest falling blocks is kept
+    done = policy.advance(after, drawn, Verdict(False, [0, 1], "fast"), time.perf_counter())
+    assert not done.run.stable and done.run.structure is with_pillar and done.run.graph is g1
+
+
 def test_no_repair_when_the_library_cannot_fill_the_gap():
     lib = BlockLibrary.from_dict({"name": "cubes", "units": "m", "types": {
         "cube": {"size": [0.05, 0.05, 0.05], "color": "#ff0000", "mass": 0.1}}})

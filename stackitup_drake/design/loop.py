@@ -55,6 +55,7 @@ class Iteration:
     judge: str = "fast"  # which judge gave the verdict: "fast" (it falls) or "simulation"
     added: list[dict] = field(default_factory=list)  # hidden blocks added for G_{t+1}
     seconds: float = 0.0
+    graph: RelationGraph | None = None  # G_t, which this iteration grounded
 
     def to_dict(self) -> dict:
         return {
@@ -85,6 +86,7 @@ class GroundingRequest:
     init_level: int | None = None  # the diffusion level they are noised to (None: ground_graph's default)
     iteration: int = 0
     last_resort: bool = False  # the final grounding that lets blocks move until they stand
+    bare: bool = False  # the last resort once more, on the sketch's own graph (no hidden blocks), from the sketch
 
 
 @dataclass(frozen=True)
@@ -106,6 +108,7 @@ class LoopState:
 
     request: GroundingRequest | None = None
     sketch_relations: tuple = ()
+    sketch_graph: RelationGraph | None = None  # G_0, for the bare last resort
     next_id: int = 0
     iterations: tuple[Iteration, ...] = ()
     run: GroundingRun | None = None  # set when the loop is over
@@ -142,8 +145,9 @@ class ForwardBackward:
     Seeds: iteration t grounds with ``seed + t``, the last resort with ``seed + max_iterations``. The first
     grounding starts from the sketch noised to FAITHFUL_INIT_LEVEL; a grounding after a repair from the
     repaired layout noised to REGROUND_LEVEL. After ``max_iterations`` (or when no pattern helps) the last
-    resort lets blocks move until they stand, and the run keeps the iteration with the fewest falling
-    blocks."""
+    resort lets blocks move until they stand; where that falls with hidden blocks in its graph, it runs once
+    more on the sketch's own graph, from the sketch (seed ``seed + max_iterations + 1``). The run keeps the
+    iteration with the fewest falling blocks."""
 
     library: BlockLibrary
     available: frozenset[str]
@@ -158,7 +162,7 @@ class ForwardBackward:
         else:  # no forward-backward iterations: only the last grounding
             request = GroundingRequest(graph, self.seed + self.max_iterations, False, None, None, 0, True)
         next_id = max((b.id for b in graph.blocks), default=-1) + 1
-        return LoopState(request, tuple(graph.relations), next_id)
+        return LoopState(request, tuple(graph.relations), graph, next_id)
 
     def advance(self, state: LoopState, structure: Structure, verdict: Verdict, started: float) -> LoopState:
         """Record the grounding of ``state.request`` and its verdict; stop if it stands, else add hidden
@@ -167,11 +171,17 @@ class ForwardBackward:
         request = state.request
         t = request.iteration
         step = Iteration(t, structure, not verdict.falling, list(verdict.falling),
-                         relation_satisfaction(structure, list(state.sketch_relations)), judge=verdict.judge)
+                         relation_satisfaction(structure, list(state.sketch_relations)), judge=verdict.judge,
+                         graph=request.graph)
         iterations = [*state.iterations, step]
         graph, next_id, new, run = request.graph, state.next_id, None, None
-        if request.last_resort:
-            run = last_resort_run(iterations, graph, verdict.sim)
+        if request.last_resort and not step.stable and not request.bare and len(graph.blocks) > len(
+                state.sketch_graph.blocks):
+            # The hidden blocks did not help it stand: the drawn blocks alone, from the sketch, moving to stand.
+            new = GroundingRequest(state.sketch_graph, self.seed + self.max_iterations + 1, False, None, None,
+                                   t + 1, True, True)
+        elif request.last_resort:
+            run = last_resort_run(iterations, verdict.sim)
         elif step.stable:
             run = GroundingRun(structure, graph, True, iterations, f"stable after {t + 1} iteration(s)", verdict.sim)
         else:
@@ -233,14 +243,15 @@ def backward_step(step: Iteration, graph: RelationGraph, library: BlockLibrary, 
     return graph, np.array([index[b.id].position for b in graph.blocks]), search.next_id
 
 
-def last_resort_run(iterations: list[Iteration], graph: RelationGraph, sim: SimResult | None) -> GroundingRun:
+def last_resort_run(iterations: list[Iteration], sim: SimResult | None) -> GroundingRun:
     """The run after the last-resort grounding (the last of ``iterations``, with its simulation verdict
-    ``sim``): the iteration with the fewest falling blocks, the earliest among equals."""
+    ``sim``): the iteration with the fewest falling blocks, the earliest among equals, with the graph it
+    grounded."""
     step = iterations[-1]
     best = min(iterations, key=lambda it: len(it.falling))
     reason = ("stable after moving blocks to stand" if step.stable
               else f"not stable after {len(iterations)} iterations")
-    return GroundingRun(best.structure, graph, best.stable, iterations, reason, sim if best is step else None)
+    return GroundingRun(best.structure, best.graph, best.stable, iterations, reason, sim if best is step else None)
 
 
 def with_hidden_supports(graph: RelationGraph, repaired: Structure, available: set[str]) -> RelationGraph:
