@@ -86,10 +86,15 @@ def _floor(lo: np.ndarray, hi: np.ndarray, foot_lo: np.ndarray, foot_hi: np.ndar
     return float(tops.max()) if len(tops) else 0.0
 
 
-def _collides(lo: np.ndarray, hi: np.ndarray, b_lo: np.ndarray, b_hi: np.ndarray) -> bool:
-    """b_lo..b_hi leaves the build site (grown to hold the structure lo..hi) or interpenetrates a block."""
-    site = workspace_scale(lo, hi) if len(lo) else 1.0
-    if np.any(b_lo < WORKSPACE_LO * site - 1e-9) or np.any(b_hi > WORKSPACE_HI * site + 1e-9):
+def _site(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The build site, grown to hold the structure lo..hi."""
+    scale = workspace_scale(lo, hi) if len(lo) else 1.0
+    return WORKSPACE_LO * scale, WORKSPACE_HI * scale
+
+
+def _collides(lo: np.ndarray, hi: np.ndarray, b_lo: np.ndarray, b_hi: np.ndarray, site) -> bool:
+    """b_lo..b_hi leaves the build ``site`` (see _site) or interpenetrates a block of lo..hi."""
+    if np.any(b_lo < site[0] - 1e-9) or np.any(b_hi > site[1] + 1e-9):
         return True
     if not len(lo):
         return False
@@ -197,6 +202,7 @@ class SupportSearch:
         if top_z <= CONTACT_TOL:
             return
         kind = "pillar" if _supports(lo, hi, k) else "fill"
+        site = _site(lo, hi)
         below = [j for j in np.flatnonzero(footprint_overlaps(lo, hi, lo[k], hi[k]))
                  if j != k and hi[j, Z] <= top_z + OVERLAP_TOL]
         for name, size in self.types:
@@ -216,7 +222,7 @@ class SupportSearch:
                 gap = b_lo[Z] - floor
                 if abs(gap) < HEIGHT_TOL:
                     b_lo[Z] = floor
-                    if not _collides(lo, hi, b_lo, b_lo + size):
+                    if not _collides(lo, hi, b_lo, b_lo + size, site):
                         yield kind, self._ids([self._block(name, size, b_lo)])
                     continue
                 for under_name, under_size in self.types:  # a two-block column
@@ -228,7 +234,7 @@ class SupportSearch:
                         continue
                     b_lo[Z] = floor + under_size[Z]
                     top_block = self._block(name, size, b_lo.copy())
-                    if _collides(lo, hi, u_lo, u_hi) or _collides(lo, hi, b_lo, b_lo + size):
+                    if _collides(lo, hi, u_lo, u_hi, site) or _collides(lo, hi, b_lo, b_lo + size, site):
                         continue
                     yield kind, self._ids([self._block(under_name, under_size, u_lo), top_block])
 
@@ -239,6 +245,7 @@ class SupportSearch:
             return
         sup_lo, sup_hi = lo[under, X].min(), hi[under, X].max()
         centre = (lo[k, X] + hi[k, X]) / 2
+        site = _site(lo, hi)
         for name, size in self.types:
             if centre > (sup_lo + sup_hi) / 2:  # overhangs right: weigh the left end
                 x0 = lo[k, X]
@@ -246,7 +253,7 @@ class SupportSearch:
                 x0 = hi[k, X] - size[X]
             for y0 in (hi[k, Y] - size[Y], (lo[k, Y] + hi[k, Y] - size[Y]) / 2):
                 b_lo = np.array([x0, y0, hi[k, Z]])
-                if not _collides(lo, hi, b_lo, b_lo + size):
+                if not _collides(lo, hi, b_lo, b_lo + size, site):
                     yield "counterweight", self._ids([self._block(name, size, b_lo)])
 
     @staticmethod

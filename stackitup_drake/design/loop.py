@@ -175,8 +175,8 @@ class ForwardBackward:
                          graph=request.graph)
         iterations = [*state.iterations, step]
         graph, next_id, new, run = request.graph, state.next_id, None, None
-        if request.last_resort and not step.stable and not request.bare and len(graph.blocks) > len(
-                state.sketch_graph.blocks):
+        with_hidden = len(graph.blocks) > len(state.sketch_graph.blocks)
+        if request.last_resort and not step.stable and not request.bare and with_hidden:
             # The hidden blocks did not help it stand: the drawn blocks alone, from the sketch, moving to stand.
             new = GroundingRequest(state.sketch_graph, self.seed + self.max_iterations + 1, False, None, None,
                                    t + 1, True, True)

@@ -736,9 +736,7 @@ def _extended_strokes(mask: np.ndarray, reach: int, sw: float) -> np.ndarray:
     direction by ``reach`` pixels at each end. A square's closing fills a gap where one stroke overshoots the
     corner, but not an open corner where both stop short of it: there a square placed outside the corner
     touches neither. Run on, the two strokes cross."""
-    k = int(math.ceil(EXTEND_STROKES * sw)) | 1
-    level = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((1, k), np.uint8))
-    upright = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, 1), np.uint8))
+    level, upright = _level_and_upright(mask, int(math.ceil(EXTEND_STROKES * sw)) | 1)
     return (cv2.dilate(level, np.ones((1, 2 * reach + 1), np.uint8))
             | cv2.dilate(upright, np.ones((2 * reach + 1, 1), np.uint8)))
 
@@ -1012,10 +1010,7 @@ def _with_hatched_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
                 continue
             if not _hatched(lines, h.interior, _box_strokes(page.mask, dist, h.interior, sw)[2], sw):
                 continue
-            areas = np.array([x.area for x in holes])
-            pieces = (_inside_share(base, h.interior) >= LAYER_PIECE_INSIDE) & (areas < LAYER_PIECE_AREA * h.area)
-            h.hatched = True
-            holes = [x for x, p in zip(holes, pieces) if not p] + [h]
+            holes = _in_place_of_its_pieces(holes, h)
             added.append(h)
     for h in _slanted_hatching(page, dist):
         base = np.array([x.interior for x in holes]).reshape(-1, 4)
@@ -1023,10 +1018,7 @@ def _with_hatched_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
             continue  # closed as drawn, or with thinner hatching opened away
         if any(_inside_share(a.interior[None], h.interior)[0] >= LAYER_PIECE_INSIDE for a in added):
             continue
-        areas = np.array([x.area for x in holes])
-        pieces = (_inside_share(base, h.interior) >= LAYER_PIECE_INSIDE) & (areas < LAYER_PIECE_AREA * h.area)
-        h.hatched = True
-        holes = [x for x, p in zip(holes, pieces) if not p] + [h]
+        holes = _in_place_of_its_pieces(holes, h)
         added.append(h)
     for h in sorted(_hatch_families(page), key=lambda x: -x.area):
         base = np.array([x.interior for x in holes]).reshape(-1, 4)
@@ -1037,17 +1029,31 @@ def _with_hatched_holes(page: "_Page", holes: list[_Hole]) -> list[_Hole]:
         if any(_inside_share(a.interior[None], h.interior)[0] >= LAYER_PIECE_INSIDE
                or _inside_share(h.interior[None], a.interior)[0] >= HATCH_CELL_OVERLAP for a in added):
             continue  # a piece of a family found whole (a gap closing joined it to a neighbour's cells)
-        areas = np.array([x.area for x in holes])
-        pieces = (_inside_share(base, h.interior) >= LAYER_PIECE_INSIDE) & (areas < LAYER_PIECE_AREA * h.area)
-        holes = [x for x, p in zip(holes, pieces) if not p] + [h]
+        holes = _in_place_of_its_pieces(holes, h)
         added.append(h)
     return holes
 
 
+def _in_place_of_its_pieces(holes: list[_Hole], h: _Hole) -> list[_Hole]:
+    """``holes`` with the hatched block ``h`` in place of the pieces its hatching cut it into (holes mostly
+    inside it and not larger than it)."""
+    base = np.array([x.interior for x in holes]).reshape(-1, 4)
+    areas = np.array([x.area for x in holes])
+    pieces = (_inside_share(base, h.interior) >= LAYER_PIECE_INSIDE) & (areas < LAYER_PIECE_AREA * h.area)
+    h.hatched = True
+    return [x for x, p in zip(holes, pieces) if not p] + [h]
+
+
+def _level_and_upright(mask: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ink of level strokes, and of upright ones, at least k pixels long."""
+    return (cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((1, k), np.uint8)),
+            cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, 1), np.uint8)))
+
+
 def _axis_strokes(mask: np.ndarray, k: int) -> np.ndarray:
     """The ink of level and upright strokes at least k pixels long."""
-    return (cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((1, k), np.uint8))
-            | cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((k, 1), np.uint8)))
+    level, upright = _level_and_upright(mask, k)
+    return level | upright
 
 
 def _slanted_hatching(page: "_Page", dist: np.ndarray) -> list[_Hole]:
