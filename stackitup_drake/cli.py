@@ -178,7 +178,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         max_iterations=args.max_iterations, progress=lambda msg: print(msg, file=sys.stderr, flush=True),
     )
     written = result.write(args.out, replay=not args.no_replay)
-    _warn(args.command, result.sketch.warnings + result.warnings)
+    _warn(args.command, result.sketch.warnings + result.design_warnings + result.warnings)
     state = "stable" if result.sim.stable else "NOT stable"
     print(f"{len(result.structure)} blocks ({result.hidden_count} hidden): {state}, stability "
           f"{result.sim.stability:.0%} (Drake simulation); {result.run.stop_reason}; {result.seconds:.1f} s")
@@ -249,7 +249,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                               progress=say)
     result = pipeline.run()
     written = result.write(args.out, replay=not args.no_replay)
-    _warn(args.command, result.build.sketch.warnings + result.warnings)
+    _warn(args.command, result.build.sketch.warnings + result.build.design_warnings + result.warnings)
     build = result.build
     state = "stable" if build.sim.stable else "NOT stable"
     print(f"{len(build.structure)} blocks ({build.hidden_count} hidden): {state}, stability "

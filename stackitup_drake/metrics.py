@@ -29,17 +29,17 @@ def centred_front_view(boxes_xz: np.ndarray) -> np.ndarray:
 
 def resemblance(sketch_boxes_xz: np.ndarray, sketch_ids: list[int], structure: Structure) -> float:
     """Fraction of the front-view relations among the sketch's boxes ([x0, z0, x1, z1], any unit, z up)
-    that hold among the structure's blocks with the same ids. 1.0 when the sketch has no relation."""
+    that hold among the structure's blocks with the same ids. 1.0 when the sketch has no relation. A
+    relation of a block the structure lacks (one the build left out because it fell) does not hold."""
     want = front_view_relations(centred_front_view(sketch_boxes_xz), list(sketch_ids))
     if not want:
         return 1.0
     by_id = {b.id: b for b in structure.blocks}
-    missing = [i for i in sketch_ids if i not in by_id]
-    if missing:
-        raise ValueError(f"structure lacks the sketch's blocks {missing}")
-    visible = Structure([by_id[i] for i in sketch_ids])
-    lo, hi = visible.lo_hi()
-    got = front_view_relations(centred_front_view(front_view_boxes(lo, hi)), list(sketch_ids))
+    present = [i for i in sketch_ids if i in by_id]
+    if not present:
+        return 0.0
+    lo, hi = Structure([by_id[i] for i in present]).lo_hi()
+    got = front_view_relations(centred_front_view(front_view_boxes(lo, hi)), present)
     return len(want & got) / len(want)
 
 

@@ -22,7 +22,7 @@ from stackitup_drake.stability.lp import lp_stability
 DATA = Path(__file__).resolve().parent / "data"
 SKETCHES = DATA  # the suite's own sketches (../shared/sketches is a benchmark, not a fixture)
 DEV = SKETCHES / "dev"
-STRUCTURE_KEYS = {"sketch", "library", "stable", "stability", "blocks", "order", "graph"}
+STRUCTURE_KEYS = {"sketch", "library", "stable", "stability", "blocks", "left_out", "order", "graph"}
 BLOCK_KEYS = {"id", "type", "size", "position", "hidden", "sketch_box"}
 
 
@@ -233,9 +233,35 @@ def test_a_last_resort_that_falls_with_hidden_blocks_runs_once_more_on_the_drawn
     assert after.request.bare and after.request.graph is g0 and after.request.init_m is None
     done = policy.advance(after, drawn, Verdict(True, [], "simulation"), time.perf_counter())
     assert done.run.stable and done.run.structure is drawn and done.run.graph is g0
-    # a bare last resort that falls too ends the loop: the iteration with the fewest falling blocks is kept
+    # a bare last resort that falls too ends the loop: the iteration with the fewest falling blocks is kept,
+    # without its falling board and the hidden pillar that held only the board
     done = policy.advance(after, drawn, Verdict(False, [0, 1], "fast"), time.perf_counter())
-    assert not done.run.stable and done.run.structure is with_pillar and done.run.graph is g1
+    assert done.run.stable and done.run.sim.strict
+    assert [b.id for b in done.run.structure.blocks] == [0] and [b.id for b in done.run.left_out] == [1, 2]
+    assert [b.id for b in done.run.graph.blocks] == [0]
+    assert all(set(r.args) <= {0, "table"} for r in done.run.graph.relations)
+
+
+def test_a_block_that_falls_in_every_grounding_is_left_out_and_the_rest_stands(dev_library):
+    """Seed 100, sketch 062: the structure of a misread sketch fell in every grounding. The block on top that
+    tips is left out (not the column it pulls over with it), and the result stands in the strict check."""
+    from stackitup_drake.design.loop import GroundingRun, without_falling_blocks
+    from stackitup_drake.relations import graph_from_structure
+    from stackitup_drake.stability.sim import strict_check
+
+    lib = dev_library
+    tipping = Structure([
+        _block(0, lib, "column", [0.0, -0.015, 0.0]),
+        _block(1, lib, "long", [0.0, -0.025, 0.1]),  # 0.24 m long, resting on 3 cm of it at one end
+        _block(2, lib, "cube_l", [0.3, -0.025, 0.0]),
+    ])
+    falling = lp_stability(tipping, lib).falling
+    assert 1 in falling
+    graph = graph_from_structure(tipping)
+    run = without_falling_blocks(GroundingRun(tipping, graph, False, [], "not stable"), falling, lib)
+    assert [b.id for b in run.left_out] == [1] and [b.id for b in run.structure.blocks] == [0, 2]
+    assert all(1 not in r.args for r in run.graph.relations) and len(run.graph.relations) < len(graph.relations)
+    assert run.stable and run.sim.strict and strict_check(run.structure, lib).stable
 
 
 def test_no_repair_when_the_library_cannot_fill_the_gap():
@@ -296,7 +322,7 @@ def test_build_adds_hidden_support_for_a_sketch_that_cannot_stand(tmp_path, dev_
     assert "iteration 0" in proc.stderr  # progress on the terminal
     doc = json.loads((out / "structure.json").read_text())
     assert set(doc) == STRUCTURE_KEYS
-    assert doc["stable"] is True and doc["stability"] == 1.0
+    assert doc["stable"] is True and doc["stability"] == 1.0 and doc["left_out"] == []
     assert doc["library"] == dev_library.to_dict()
     blocks = doc["blocks"]
     assert all(set(b) == BLOCK_KEYS for b in blocks)

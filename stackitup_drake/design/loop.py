@@ -25,7 +25,8 @@ from typing import Callable
 
 import numpy as np
 
-from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.blocks import Block, BlockLibrary, Structure
+from stackitup_drake.contacts import resting_on
 from stackitup_drake.design.hidden import SupportSearch
 from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.defaults import CANDIDATES, MAX_ITERATIONS, SEED
@@ -73,6 +74,7 @@ class GroundingRun:
     iterations: list[Iteration]
     stop_reason: str
     sim: SimResult | None = None  # the simulation verdict on ``structure`` when the loop ran it
+    left_out: list[Block] = field(default_factory=list)  # blocks left out so that the rest stands
 
 
 @dataclass(frozen=True)
@@ -182,6 +184,8 @@ class ForwardBackward:
                                    t + 1, True, True)
         elif request.last_resort:
             run = last_resort_run(iterations, verdict.sim)
+            if not run.stable:
+                run = without_falling_blocks(run, fewest_falling(iterations).falling, self.library)
         elif step.stable:
             run = GroundingRun(structure, graph, True, iterations, f"stable after {t + 1} iteration(s)", verdict.sim)
         else:
@@ -248,10 +252,62 @@ def last_resort_run(iterations: list[Iteration], sim: SimResult | None) -> Groun
     ``sim``): the iteration with the fewest falling blocks, the earliest among equals, with the graph it
     grounded."""
     step = iterations[-1]
-    best = min(iterations, key=lambda it: len(it.falling))
+    best = fewest_falling(iterations)
     reason = ("stable after moving blocks to stand" if step.stable
               else f"not stable after {len(iterations)} iterations")
     return GroundingRun(best.structure, best.graph, best.stable, iterations, reason, sim if best is step else None)
+
+
+def fewest_falling(iterations: list[Iteration]) -> Iteration:
+    """The iteration with the fewest falling blocks, the earliest among equals."""
+    return min(iterations, key=lambda it: len(it.falling))
+
+
+def without_falling_blocks(run: GroundingRun, falling: list[int], library: BlockLibrary) -> GroundingRun:
+    """When no grounding stands: the run's structure without the blocks that fall (``falling``, by the
+    judge). The falling blocks that nothing rests on are left out and the rest judged again, until it
+    stands; taking the top ones first leaves in a block that only fell under another's load (seed 100: an
+    extra block read from a sloppy sketch tipped off its post, which stood once it was gone)."""
+    structure, falling, left_out, sim = run.structure, list(falling), [], None
+    while falling:
+        lo, hi = structure.lo_hi()
+        carrying = set().union(*resting_on(lo, hi))
+        tops = {b.id for k, b in enumerate(structure.blocks) if b.id in falling and k not in carrying}
+        tops = tops or set(falling)
+        left_out += [b for b in structure.blocks if b.id in tops]
+        structure = Structure([b for b in structure.blocks if b.id not in tops])
+        verdict = judge(structure, library)
+        falling, sim = verdict.falling, verdict.sim
+    spare = idle_hidden_blocks(structure) if left_out else set()
+    if spare:  # hidden blocks that carried only what was left out: gone too, if the rest stands without them
+        lighter = Structure([b for b in structure.blocks if b.id not in spare])
+        verdict = judge(lighter, library)
+        if verdict.stable:
+            left_out += [b for b in structure.blocks if b.id in spare]
+            structure, sim = lighter, verdict.sim
+    ids = [b.id for b in left_out]
+    return replace(run, structure=structure, graph=without_blocks(run.graph, set(ids)), stable=True, sim=sim,
+                   left_out=left_out, stop_reason=f"{run.stop_reason}; stands without blocks {ids}")
+
+
+def idle_hidden_blocks(structure: Structure) -> set[int]:
+    """Ids of the hidden blocks that carry no visible block, directly or through others."""
+    lo, hi = structure.lo_hi()
+    below = resting_on(lo, hi)
+    carrying: set[int] = set()
+    todo = [k for k, b in enumerate(structure.blocks) if not b.hidden]
+    while todo:
+        for k in below[todo.pop()] - carrying:
+            carrying.add(k)
+            todo.append(k)
+    return {b.id for k, b in enumerate(structure.blocks) if b.hidden and k not in carrying}
+
+
+def without_blocks(graph: RelationGraph, ids: set[int]) -> RelationGraph:
+    """``graph`` without the blocks ``ids`` and every relation that involves one of them."""
+    return RelationGraph([b for b in graph.blocks if b.id not in ids],
+                         [r for r in graph.relations if not ids.intersection(r.args)],
+                         [i for i in graph.unsupported if i not in ids], [])
 
 
 def with_hidden_supports(graph: RelationGraph, repaired: Structure, available: set[str]) -> RelationGraph:

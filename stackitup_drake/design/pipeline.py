@@ -48,6 +48,14 @@ class BuildResult:
     def hidden_count(self) -> int:
         return sum(b.hidden for b in self.structure.blocks)
 
+    @property
+    def design_warnings(self) -> list[str]:
+        """What the design loop gave up to stand: the blocks it left out because they fell in every grounding."""
+        if not self.run.left_out:
+            return []
+        named = ", ".join(f"{b.id} ({'hidden ' if b.hidden else ''}{b.type})" for b in self.run.left_out)
+        return [f"left out block(s) {named}: no grounding found where they stand; the rest stands without them"]
+
     def to_json(self) -> dict:
         """The structure.json document (see the README)."""
         return {
@@ -56,6 +64,7 @@ class BuildResult:
             "stable": bool(self.sim.stable),
             "stability": round(float(self.sim.stability), 4),
             "blocks": [b.to_dict() for b in self.structure.blocks],
+            "left_out": [b.to_dict() for b in self.run.left_out],
             "order": self.order,
             "graph": self.run.graph.to_dict(),
         }
@@ -82,6 +91,7 @@ class BuildResult:
                if self.run.sim is not None and self.run.sim is not self.sim else {}),
             "order_problem": self.order_problem,
             "sketch_warnings": list(self.sketch.warnings),
+            "design_warnings": self.design_warnings,
             "snaps": self.snaps(),
             "seconds": round(self.seconds, 2),
             "warnings": list(self.warnings),
