@@ -5,6 +5,12 @@ Every structure is simulated twice with the strict settings: the whole 3 s (cert
 excursions agree, how often and when the run stopped, and the CPU time of both.
 
     python benchmarks/strict_early_stop.py --random 80 --seed 7 --structures 'out/build_speed/cold/main/*/structure.json'
+    python benchmarks/strict_early_stop.py --replay --random 60 --seed 11 --patterns 20 --knife-edge
+
+``--replay`` simulates each structure once, the whole 3 s with the strict settings, and replays the recorded
+poses (every check_interval, SimResult.trace) through the stop test (stability.sim.RestWatch) under several
+choices of when the certain stop may first look (certain_after) and over what window (settle_window, with
+settle_move scaled to the same speed): for each, how many verdicts it would change and when it would stop.
 
 Structures: ``--structures`` (a glob of structure.json files, e.g. builds), ``--random N`` (the judge
 agreement benchmark's mixed source: towers, walls, bridges and cantilevers, half of them shifted by 2 mm
@@ -30,7 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import judge_agreement  # noqa: E402  (the agreement benchmark's structure sources)
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure  # noqa: E402
-from stackitup_drake.stability.sim import STRICT_SETTINGS, simulate  # noqa: E402
+from stackitup_drake.stability.lp import lp_stability  # noqa: E402
+from stackitup_drake.stability.sim import STRICT_SETTINGS, RestWatch, simulate  # noqa: E402
 
 LIBRARY = BlockLibrary.default()
 FULL = replace(STRICT_SETTINGS, certain_stop=False)
@@ -57,6 +64,55 @@ def judge(case: tuple[str, Structure]) -> dict:
                       "seconds": result.simulated_seconds, "moved": result.displacement.max(initial=0.0),
                       "turned": result.rotation.max(initial=0.0)}
     return row
+
+
+# (certain_after s, settle_window s): the certain stop's first look and its window, settle_move scaled with the
+# window so that "at rest" means the same speed (at most 0.67 mm/s) throughout.
+STOP_RULES = [(0.5, 0.3), (0.3, 0.2), (0.25, 0.15), (0.2, 0.15), (0.2, 0.1), (0.15, 0.1), (0.1, 0.05)]
+
+
+def rule_settings(after: float, window: float):
+    return replace(STRICT_SETTINGS, certain_after=after, settle_window=window,
+                   settle_move=STRICT_SETTINGS.settle_move * window / STRICT_SETTINGS.settle_window)
+
+
+def record(case: tuple[str, Structure]) -> dict:
+    """The whole strict run of one structure, its verdict, whether the certain stop may apply (the LP's
+    margin), and the time at which each stop rule would have stopped it (None: it runs to the end)."""
+    name, structure = case
+    started = time.process_time()
+    full = simulate(structure, LIBRARY, FULL, validate=False)
+    cpu = time.process_time() - started
+    s = STRICT_SETTINGS
+    certain = lp_stability(structure, LIBRARY, density=s.density, modulus=s.hydroelastic_modulus,
+                           friction=s.friction, margin=s.certain_margin, validate=False).stable
+    stops = {}
+    for after, window in STOP_RULES:
+        watch = RestWatch(rule_settings(after, window), full.trace[0][1], full.trace[0][2])
+        stops[f"{after}/{window}"] = next(
+            (t for t, position, rotation in full.trace[1:] if watch.at_rest(t, position, rotation) and certain), None)
+    return {"name": name, "blocks": len(structure), "stable": full.stable, "falling": full.falling, "cpu": cpu,
+            "certain": certain, "stops": stops}
+
+
+def replay_report(rows: list[dict]) -> None:
+    stood = [r for r in rows if r["stable"]]
+    fell_certain = [r for r in rows if not r["stable"] and r["certain"]]
+    print(f"{len(rows)} structures, {sum(r['blocks'] for r in rows)} blocks; {len(stood)} stand in the full strict run; "
+          f"the LP margin allows the certain stop on {sum(r['certain'] for r in rows)} "
+          f"({len(fell_certain)} of them fall in the full run)")
+    cpu = sum(r["cpu"] for r in rows)
+    print(f"{'certain_after / window':>24s} {'verdicts changed':>17s} {'stopped':>8s} {'median stop':>12s} "
+          f"{'CPU of the standing runs':>25s}")
+    for after, window in STOP_RULES:
+        key = f"{after}/{window}"
+        changed = [r["name"] for r in rows if r["stops"][key] is not None and not r["stable"]]
+        stopped = [r["stops"][key] for r in rows if r["stops"][key] is not None]
+        share = sum(r["cpu"] * (r["stops"][key] or FULL.duration) / FULL.duration for r in stood) / max(
+            sum(r["cpu"] for r in stood), 1e-9)
+        print(f"{key:>24s} {len(changed):>17d} {len(stopped):>8d} {np.median(stopped) if stopped else float('nan'):>11.2f}s "
+              f"{share:>24.2f}x" + (f"  CHANGED: {changed}" if changed else ""))
+    print(f"CPU of the full runs: {cpu:.0f} s")
 
 
 def structures(args: argparse.Namespace) -> list[tuple[str, Structure]]:
@@ -106,15 +162,16 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", help="write every row to this JSON file")
+    ap.add_argument("--replay", action="store_true", help="one full run each, replayed through several stop rules")
     args = ap.parse_args()
     cases = structures(args)
     if not cases:
         ap.error("no structures: give --structures, --random, --patterns or --knife-edge")
     with multiprocessing.Pool(args.workers) as pool:
-        rows = list(tqdm(pool.imap(judge, cases), total=len(cases), desc="structures"))
+        rows = list(tqdm(pool.imap(record if args.replay else judge, cases), total=len(cases), desc="structures"))
     if args.out:
         Path(args.out).write_text(json.dumps(rows, indent=1, default=float))
-    report(rows)
+    (replay_report if args.replay else report)(rows)
 
 
 if __name__ == "__main__":

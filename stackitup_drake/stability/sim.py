@@ -101,7 +101,7 @@ class SimSettings:
     # then the full run's (benchmarks/strict_early_stop.py measures it).
     certain_stop: bool = False
     certain_margin: float = 2e-3  # m
-    certain_after: float = 0.5  # s
+    certain_after: float = 0.5  # s (STRICT_SETTINGS: 0.2)
     certain_move: float = 1e-3  # m
     certain_turn: float = float(np.radians(0.5))
 
@@ -113,6 +113,9 @@ DEFAULT_SETTINGS = SimSettings()
 # half its step, 3 s, every block within 1 cm and 5 degrees of its starting pose throughout. Not the normal
 # early stop ("at rest for 0.3 s" is no proof that a block near its knife edge will not tip later), only
 # the certain one (certain_stop).
+# The certain stop first looks at 0.2 s, over a 0.15 s window at the same speed of rest as the normal judge's
+# (0.1 mm in 0.15 s): replayed on the full runs of 130 structures, stopping from 0.1 s to 0.5 s changed no
+# verdict, since no structure the LP certifies falls (benchmarks/strict_early_stop.py --replay).
 STRICT_SETTINGS = SimSettings(
     time_step=2.5e-4,
     duration=3.0,
@@ -120,6 +123,9 @@ STRICT_SETTINGS = SimSettings(
     early_stop=False,
     worst_excursion=True,
     certain_stop=True,
+    certain_after=0.2,
+    settle_window=0.15,
+    settle_move=1e-4,
 )
 _RETRIES = 2  # a simulation that blows up runs again with half the step, at most this often
 
@@ -333,43 +339,60 @@ def _settle(
 
     start_position, start_rotation = poses()
     trace = [(0.0, start_position, start_rotation)]
-    far, turned_most = np.zeros(len(scene.bodies)), np.zeros(len(scene.bodies))
     if not may_stop and not settings.worst_excursion:
         simulator.AdvanceTo(settings.duration)
-        return *poses(), (far, turned_most), []
-    certain = not settings.early_stop  # may_stop without the normal early stop: the certain one (certain_stop)
-    stop_after = settings.certain_after if certain else settings.settle_after
-    history: list[tuple[float, np.ndarray, np.ndarray]] = []  # poses over the last settle_window seconds
+        return *poses(), (np.zeros(len(scene.bodies)), np.zeros(len(scene.bodies))), []
+    watch = RestWatch(settings, start_position, start_rotation)
     checks = int(np.ceil(settings.duration / settings.check_interval - 1e-9))
     for k in range(1, checks + 1):
         t = min(settings.duration, k * settings.check_interval)
         simulator.AdvanceTo(t)
         position, rotation = poses()
         trace.append((t, position, rotation))
-        far = np.maximum(far, np.linalg.norm(position - start_position, axis=1))
-        turned_most = np.maximum(turned_most, _angles(start_rotation, rotation))
-        if not may_stop:
-            continue
-        history = [h for h in history if h[0] >= t - settings.settle_window - 1e-9] + [(t, position, rotation)]
-        if t >= stop_after and history[0][0] <= t - settings.settle_window + 1e-9:
-            moved = max(np.linalg.norm(p - position, axis=1).max() for _, p, _ in history)
-            turned = max(_angles(r, rotation).max() for _, _, r in history)
-            if moved < settings.settle_move and turned < settings.settle_turn and (
-                    not certain or _certainly_within(settings, t, far.max(), turned_most.max(), moved, turned)):
-                break
-    if not settings.worst_excursion:
-        far, turned_most = np.zeros_like(far), np.zeros_like(turned_most)
+        if watch.at_rest(t, position, rotation) and may_stop:
+            break
+    far, turned_most = (watch.far, watch.turned_most) if settings.worst_excursion else (
+        np.zeros_like(watch.far), np.zeros_like(watch.turned_most))
     return position, rotation, (far, turned_most), trace
 
 
-def _certainly_within(settings: SimSettings, t: float, far: float, turned_most: float, moved: float,
-                      turned: float) -> bool:
-    """The strict check's stop (certain_stop), given every block at rest: each has stayed within
-    certain_move and certain_turn of its start, and would stay within half the tolerances even if it crept
-    on to the end of the run at the pace of the last settle_window (``moved``, ``turned``)."""
-    creep = (settings.duration - t) / settings.settle_window
-    return (far < settings.certain_move and turned_most < settings.certain_turn
-            and far + creep * moved < settings.move_tol / 2 and turned_most + creep * turned < settings.turn_tol / 2)
+class RestWatch:
+    """The early stops' test over the poses checked every check_interval (SimSettings.early_stop and
+    certain_stop), kept apart from the simulation so that recorded runs can be replayed through it
+    (benchmarks/strict_early_stop.py --replay)."""
+
+    def __init__(self, settings: SimSettings, start_position: np.ndarray, start_rotation: np.ndarray):
+        self.settings = settings
+        self.certain = not settings.early_stop  # without the normal early stop, only the certain one
+        self.start = (start_position, start_rotation)
+        self.far = np.zeros(len(start_position))  # each block's farthest distance from its start so far
+        self.turned_most = np.zeros(len(start_position))
+        self.history: list[tuple[float, np.ndarray, np.ndarray]] = []  # poses over the last settle_window
+
+    def at_rest(self, t: float, position: np.ndarray, rotation: np.ndarray) -> bool:
+        """Record the poses at time ``t``; whether the run may stop here: every block has stayed within
+        settle_move and settle_turn over the last settle_window (from settle_after, or certain_after, on),
+        and for the certain stop, is certain to stay within the tolerances (:meth:`certainly_within`)."""
+        s = self.settings
+        self.far = np.maximum(self.far, np.linalg.norm(position - self.start[0], axis=1))
+        self.turned_most = np.maximum(self.turned_most, _angles(self.start[1], rotation))
+        self.history = [h for h in self.history if h[0] >= t - s.settle_window - 1e-9] + [(t, position, rotation)]
+        if t < (s.certain_after if self.certain else s.settle_after) or self.history[0][0] > t - s.settle_window + 1e-9:
+            return False
+        moved = max(np.linalg.norm(p - position, axis=1).max() for _, p, _ in self.history)
+        turned = max(_angles(r, rotation).max() for _, _, r in self.history)
+        return moved < s.settle_move and turned < s.settle_turn and (
+            not self.certain or self.certainly_within(t, moved, turned))
+
+    def certainly_within(self, t: float, moved: float, turned: float) -> bool:
+        """The strict check's stop (certain_stop), given every block at rest: each has stayed within
+        certain_move and certain_turn of its start, and would stay within half the tolerances even if it
+        crept on to the end of the run at the pace of the last settle_window (``moved``, ``turned``)."""
+        s = self.settings
+        creep = (s.duration - t) / s.settle_window
+        far, turned_most = self.far.max(initial=0.0), self.turned_most.max(initial=0.0)
+        return (far < s.certain_move and turned_most < s.certain_turn
+                and far + creep * moved < s.move_tol / 2 and turned_most + creep * turned < s.turn_tol / 2)
 
 
 def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
