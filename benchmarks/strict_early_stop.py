@@ -9,8 +9,8 @@ excursions agree, how often and when the run stopped, and the CPU time of both.
 
 ``--replay`` simulates each structure once, the whole 3 s with the strict settings, and replays the recorded
 poses (every check_interval, SimResult.trace) through the stop test (stability.sim.RestWatch) under several
-choices of when the certain stop may first look (certain_after) and over what window (settle_window, with
-settle_move scaled to the same speed): for each, how many verdicts it would change and when it would stop.
+choices of when the certain stop may first look (certain_after), over what window (settle_window) and how
+still a block must be in it (settle_move): for each, how many verdicts it would change and when it would stop.
 
 Structures: ``--structures`` (a glob of structure.json files, e.g. builds), ``--random N`` (the judge
 agreement benchmark's mixed source: towers, walls, bridges and cantilevers, half of them shifted by 2 mm
@@ -66,14 +66,20 @@ def judge(case: tuple[str, Structure]) -> dict:
     return row
 
 
-# (certain_after s, settle_window s): the certain stop's first look and its window, settle_move scaled with the
-# window so that "at rest" means the same speed (at most 0.67 mm/s) throughout.
-STOP_RULES = [(0.5, 0.3), (0.3, 0.2), (0.25, 0.15), (0.2, 0.15), (0.2, 0.1), (0.15, 0.1), (0.1, 0.05)]
+# (certain_after s, settle_window s, settle_move m): the certain stop's first look, its window, and how far a
+# block may move within the window and count as at rest. The same distance over a shorter window admits a
+# faster creep, which the stop's creep bound (RestWatch.certainly_within) then weighs over what is left of
+# the run; the distance scaled with the window instead fails blocks that rock by a tenth of a millimetre.
+STOP_RULES = [(0.5, 0.3, 2e-4), (0.3, 0.2, 2e-4), (0.2, 0.15, 2e-4), (0.2, 0.15, 1e-4), (0.2, 0.1, 2e-4),
+              (0.15, 0.1, 2e-4), (0.1, 0.05, 2e-4)]
 
 
-def rule_settings(after: float, window: float):
-    return replace(STRICT_SETTINGS, certain_after=after, settle_window=window,
-                   settle_move=STRICT_SETTINGS.settle_move * window / STRICT_SETTINGS.settle_window)
+def rule_settings(after: float, window: float, move: float):
+    return replace(STRICT_SETTINGS, certain_after=after, settle_window=window, settle_move=move)
+
+
+def rule_name(after: float, window: float, move: float) -> str:
+    return f"{after} s / {window} s / {move * 1e3:g} mm"
 
 
 def record(case: tuple[str, Structure]) -> dict:
@@ -87,9 +93,9 @@ def record(case: tuple[str, Structure]) -> dict:
     certain = lp_stability(structure, LIBRARY, density=s.density, modulus=s.hydroelastic_modulus,
                            friction=s.friction, margin=s.certain_margin, validate=False).stable
     stops = {}
-    for after, window in STOP_RULES:
-        watch = RestWatch(rule_settings(after, window), full.trace[0][1], full.trace[0][2])
-        stops[f"{after}/{window}"] = next(
+    for rule in STOP_RULES:
+        watch = RestWatch(rule_settings(*rule), full.trace[0][1], full.trace[0][2])
+        stops[rule_name(*rule)] = next(
             (t for t, position, rotation in full.trace[1:] if watch.at_rest(t, position, rotation) and certain), None)
     return {"name": name, "blocks": len(structure), "stable": full.stable, "falling": full.falling, "cpu": cpu,
             "certain": certain, "stops": stops}
@@ -102,15 +108,15 @@ def replay_report(rows: list[dict]) -> None:
           f"the LP margin allows the certain stop on {sum(r['certain'] for r in rows)} "
           f"({len(fell_certain)} of them fall in the full run)")
     cpu = sum(r["cpu"] for r in rows)
-    print(f"{'certain_after / window':>24s} {'verdicts changed':>17s} {'stopped':>8s} {'median stop':>12s} "
+    print(f"{'first look / window / at rest':>30s} {'verdicts changed':>17s} {'stopped':>8s} {'median stop':>12s} "
           f"{'CPU of the standing runs':>25s}")
-    for after, window in STOP_RULES:
-        key = f"{after}/{window}"
+    for rule in STOP_RULES:
+        key = rule_name(*rule)
         changed = [r["name"] for r in rows if r["stops"][key] is not None and not r["stable"]]
         stopped = [r["stops"][key] for r in rows if r["stops"][key] is not None]
         share = sum(r["cpu"] * (r["stops"][key] or FULL.duration) / FULL.duration for r in stood) / max(
             sum(r["cpu"] for r in stood), 1e-9)
-        print(f"{key:>24s} {len(changed):>17d} {len(stopped):>8d} {np.median(stopped) if stopped else float('nan'):>11.2f}s "
+        print(f"{key:>30s} {len(changed):>17d} {len(stopped):>8d} {np.median(stopped) if stopped else float('nan'):>11.2f}s "
               f"{share:>24.2f}x" + (f"  CHANGED: {changed}" if changed else ""))
     print(f"CPU of the full runs: {cpu:.0f} s")
 

@@ -113,9 +113,10 @@ DEFAULT_SETTINGS = SimSettings()
 # half its step, 3 s, every block within 1 cm and 5 degrees of its starting pose throughout. Not the normal
 # early stop ("at rest for 0.3 s" is no proof that a block near its knife edge will not tip later), only
 # the certain one (certain_stop).
-# The certain stop first looks at 0.2 s, over a 0.15 s window at the same speed of rest as the normal judge's
-# (0.1 mm in 0.15 s): replayed on the full runs of 130 structures, stopping from 0.1 s to 0.5 s changed no
-# verdict, since no structure the LP certifies falls (benchmarks/strict_early_stop.py --replay).
+# The certain stop first looks at 0.2 s, over a 0.15 s window (at rest: within 0.2 mm, as over the normal
+# judge's 0.3 s; 0.1 mm fails blocks that rock by a tenth of a millimetre and runs them the whole 3 s):
+# replayed on the full runs of 130 structures, stopping from 0.1 s to 0.5 s changed no verdict, since no
+# structure the LP certifies falls (benchmarks/strict_early_stop.py --replay).
 STRICT_SETTINGS = SimSettings(
     time_step=2.5e-4,
     duration=3.0,
@@ -125,7 +126,6 @@ STRICT_SETTINGS = SimSettings(
     certain_stop=True,
     certain_after=0.2,
     settle_window=0.15,
-    settle_move=1e-4,
 )
 _RETRIES = 2  # a simulation that blows up runs again with half the step, at most this often
 
