@@ -51,7 +51,9 @@ def hand_made(library: BlockLibrary) -> dict[str, Structure]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--structures", type=int, default=30, help="generator structures (plus 3 hand-made)")
+    parser.add_argument("--min-blocks", type=int, default=2)
     parser.add_argument("--max-blocks", type=int, default=8)
+    parser.add_argument("--no-hand-made", action="store_true", help="leave out the 3 hand-made structures")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, help="keep each run's folder here (default: a temporary folder)")
     parser.add_argument("--builds", type=Path,
@@ -59,12 +61,13 @@ def main() -> None:
     args = parser.parse_args()
 
     library = BlockLibrary.default()
-    generator = StructureGenerator(library, GeneratorConfig(min_blocks=2, max_blocks=args.max_blocks))
-    cases = dict(hand_made(library))
+    generator = StructureGenerator(library, GeneratorConfig(min_blocks=args.min_blocks, max_blocks=args.max_blocks))
+    cases = {} if args.no_hand_made else dict(hand_made(library))
+    wanted = len(cases) + args.structures
     seed = args.seed
-    while len(cases) < args.structures + 3:
+    while len(cases) < wanted:
         structure = generator.generate(seed)
-        if len(structure) <= args.max_blocks:
+        if args.min_blocks <= len(structure) <= args.max_blocks:
             cases[f"generator seed {seed}"] = structure
         seed += 1
 
@@ -111,7 +114,8 @@ def main() -> None:
     wall = sum(r.wall_time_s for r, _ in rows)
     per_block = np.concatenate([r.planning_time_per_block_s for r, _ in rows]) if rows else np.zeros(1)
     print()
-    print(f"structures: {len(cases)} ({args.structures} from the generator, <= {args.max_blocks} blocks, + 3 hand-made"
+    print(f"structures: {len(cases)} ({args.structures} from the generator, {args.min_blocks}-{args.max_blocks} blocks"
+          + ("" if args.no_hand_made else ", + 3 hand-made")
           + (f", + builds under {args.builds}" if args.builds else "") + ")")
     print(f"buildable (planned): {n_built}; unbuildable: {len(cases) - n_built} ({dict(reasons)})")
     print(f"success rate of buildable: {successes}/{n_built} = {successes / max(n_built, 1):.1%}")

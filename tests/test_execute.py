@@ -11,10 +11,10 @@ from pydrake.systems.analysis import Simulator
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.cli import main
 from stackitup_drake.robot import fr3_model as fr3
-from stackitup_drake.robot.execute import ContactMonitor
+from stackitup_drake.robot.execute import ContactMonitor, in_play
 from stackitup_drake.robot.planner import Planner
 from stackitup_drake.robot.scenario import load_scenario
-from stackitup_drake.robot.station import build_station
+from stackitup_drake.robot.station import IdleBlocks, build_station
 from stackitup_drake.robot.timeline import Phase, build_timeline
 
 LIB = BlockLibrary.default()
@@ -74,7 +74,7 @@ def test_contact_monitor_catches_the_arm_and_the_carried_block():
     plan = Planner(scenario, LIB, seed=0).plan(bridge)
     timeline = build_timeline(plan, scenario.hand_controller)
     station = build_station(scenario, bridge, plan.supply, timeline.arm, timeline.finger, LIB)
-    monitor = ContactMonitor(station, timeline, plan)
+    monitor = ContactMonitor(station, plan)
     plant = station.plant
     simulator = Simulator(station.diagram)
     root = simulator.get_mutable_context()
@@ -121,6 +121,51 @@ def test_contact_monitor_catches_the_arm_and_the_carried_block():
     columns_pressed()
     assert found(Phase("descent", 0, 0.0, 1.0)) == {("carried block 0", 1)}
     next(bp for bp in plan.blocks if bp.id == 0).slot_walls = (1,)
-    monitor = ContactMonitor(station, timeline, plan)
+    monitor = ContactMonitor(station, plan)
     columns_pressed()
     assert found(Phase("descent", 0, 0.0, 1.0)) == set()
+
+
+def test_idle_blocks_hold_still_until_in_play():
+    """A block held idle in mid-air stays there, contacts among idle blocks and the table are not computed,
+    and released into play it falls."""
+    blocks = [Block(i, "cube_l", LIB["cube_l"].size, [x, -0.05, 0.025]) for i, x in enumerate((-0.1, 0.1))]
+    structure = Structure(blocks)
+    scenario = load_scenario()
+    plan = Planner(scenario, LIB, seed=0).plan(structure)
+    timeline = build_timeline(plan, scenario.hand_controller)
+    station = build_station(scenario, structure, plan.supply, timeline.arm, timeline.finger, LIB)
+    plant, simulator = station.plant, Simulator(station.diagram)
+    root = simulator.get_mutable_context()
+    context = plant.GetMyMutableContextFromRoot(root)
+    plant.SetFreeBodyPose(context, station.blocks[1], RigidTransform([0.3, -0.3, 0.2]))
+    idle = IdleBlocks(station)
+
+    def height(block_id):
+        return plant.EvalBodyPoseInWorld(context, station.blocks[block_id]).translation()[2]
+
+    def contact_pairs():
+        results = plant.get_contact_results_output_port().Eval(context)
+        return results.num_hydroelastic_contacts() + results.num_point_pair_contacts()
+
+    idle.hold(root, {0})
+    simulator.AdvanceTo(0.2)
+    assert height(1) == pytest.approx(0.2, abs=1e-9)  # idle: held where it is
+    assert contact_pairs() == 1  # block 0 on the table; block 1 in the air
+    idle.hold(root, set())
+    simulator.AdvanceTo(0.3)
+    assert contact_pairs() == 0  # both idle: not even block 0 on the table is computed
+    idle.hold(root, None)
+    simulator.AdvanceTo(0.5)
+    assert height(1) < 0.2 - 0.05  # in play: it falls
+    assert height(0) == pytest.approx(0.025, abs=5e-4) and contact_pairs() >= 1
+
+
+def test_only_the_handled_block_is_in_play_until_it_is_set_down():
+    bridge = Structure([Block(0, "column", LIB["column"].size, [-0.05, 0.0, 0.05]),
+                        Block(1, "column", LIB["column"].size, [0.05, 0.0, 0.05]),
+                        Block(2, "bar", LIB["bar"].size, [0.0, 0.0, 0.1 + LIB["bar"].size[2] / 2])])
+    plan = Planner(load_scenario(), LIB, seed=0).plan(bridge)
+    assert in_play(plan, Phase("transport", 2, 0.0, 1.0)) == {2}
+    assert in_play(plan, Phase("descent", 2, 0.0, 1.0)) == {0, 1, 2}
+    assert in_play(plan, Phase("settle", None, 0.0, 1.0)) is None

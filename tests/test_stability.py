@@ -520,7 +520,7 @@ def test_build_scene_for_reuse() -> None:
     structure, _ = CASES["bridge on two pillars"]
     scene = build_scene(structure, LIB)
     assert [b.name() for b in scene.bodies] == ["block0", "block1", "block2"]
-    assert scene.plant.num_bodies() == 4  # the world and three blocks
+    assert scene.plant.num_bodies() == 5  # the world, the table welded to it and three blocks
     assert scene.bodies[2].default_mass() == pytest.approx(LIB["long"].mass)
 
 

@@ -49,8 +49,9 @@ hand_controller:
   grasp_force: 20.0    # N per finger (the real hand holds up to 70 N continuously)
   speed: 0.1           # m/s of each finger when opening or closing (limit 0.2)
 
-# Finger pads: compliant-hydroelastic rubber, so that a block is held by friction over a contact patch.
+# Finger pads: rigid hydroelastic, so that a block is held by friction over a contact patch (the block's own
+# compliance shapes it). Compliant pads, as rubber is, made a carried block's every step cost twice as much:
+# the contact of two compliant meshes is a tetrahedron-tetrahedron intersection.
 pad_contact:
   friction: 1.0
-  hydroelastic_modulus: 1.0e7
   dissipation: 5.0

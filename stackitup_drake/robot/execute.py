@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import EventStatus
 from tqdm import tqdm
 
 from stackitup_drake.blocks import BlockLibrary, Structure
@@ -26,8 +25,8 @@ from stackitup_drake.robot.export import plan_to_dict, trajectory_csv
 from stackitup_drake.robot.order import BuildabilityError
 from stackitup_drake.robot.planner import Plan, Planner
 from stackitup_drake.robot.scenario import Scenario, load_scenario
-from stackitup_drake.robot.station import Station, build_station
-from stackitup_drake.robot.timeline import Phase, Timeline, build_timeline
+from stackitup_drake.robot.station import IdleBlocks, Station, build_station
+from stackitup_drake.robot.timeline import Phase, build_timeline
 from stackitup_drake.stability.sim import DEFAULT_SETTINGS
 
 POSITION_TOL = 0.005  # m
@@ -38,6 +37,7 @@ _MONITOR_DT = 0.01  # s between contact checks
 # Phases in which the handled block is in the hand and should touch nothing (in descent: but its supports,
 # and the walls of a slot it goes into).
 _CARRYING = ("lift", "transport", "descent")
+_SETTING_DOWN = ("descent", "release", "retreat")  # phases that load the blocks under the handled one
 
 
 @dataclass
@@ -83,9 +83,8 @@ class ContactMonitor:
     its supports, and the placed blocks it goes in between flush, which it cannot help brushing).
     Contacts are checked every _MONITOR_DT, point and hydroelastic alike."""
 
-    def __init__(self, station: Station, timeline: Timeline, plan: Plan):
+    def __init__(self, station: Station, plan: Plan):
         self.station = station
-        self.phases = timeline.phases
         self.lowered_onto = {bp.id: {*bp.supports, *bp.slot_walls} for bp in plan.blocks}
         plant = station.plant
         self.robot = {int(b.index()): b.name() for b in station.robot_bodies}
@@ -97,18 +96,6 @@ class ContactMonitor:
             if plant.GetBodyFromFrameId(inspector.GetFrameId(gid)) is not None
         }
         self.collisions: list[Collision] = []
-        self._next = 0.0
-        self._phase = 0
-
-    def __call__(self, root_context) -> EventStatus:
-        t = root_context.get_time()
-        if t < self._next:
-            return EventStatus.Succeeded()
-        self._next = t + _MONITOR_DT
-        while self._phase + 1 < len(self.phases) and self.phases[self._phase].t1 <= t:
-            self._phase += 1
-        self.check(root_context, self.phases[self._phase])
-        return EventStatus.Succeeded()
 
     def check(self, root_context, phase: Phase) -> None:
         """Record the contacts at this moment that ``phase`` should not have."""
@@ -150,21 +137,25 @@ def simulate_plan(
     structure = plan.structure
     station = build_station(scenario, structure, plan.supply, timeline.arm, timeline.finger, library, meshcat=meshcat)
     simulator = Simulator(station.diagram)
-    monitor = ContactMonitor(station, timeline, plan)
-    simulator.set_monitor(monitor)
+    monitor = ContactMonitor(station, plan)
     plant = station.plant
     context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
     if meshcat is not None:
         meshcat.StartRecording(set_visualizations_while_recording=False)
     start = time.perf_counter()
     simulator.Initialize()
+    root = simulator.get_mutable_context()
     standing_start = None
+    idle = IdleBlocks(station)
     with tqdm(total=round(timeline.duration, 1), unit="sim s", desc="simulating", disable=not progress,
               bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]") as bar:
         for phase in timeline.phases:
+            idle.hold(root, in_play(plan, phase))
             if phase.name == "settle":
                 standing_start = _poses(plant, context, station, structure)
-            simulator.AdvanceTo(phase.t1)
+            while root.get_time() < phase.t1:
+                simulator.AdvanceTo(min(root.get_time() + _MONITOR_DT, phase.t1))
+                monitor.check(root, phase)
             bar.set_postfix_str(f"block {phase.block_id} {phase.name}" if phase.block_id is not None else phase.name)
             bar.update(round(phase.t1, 1) - bar.n)
     wall = time.perf_counter() - start
@@ -193,6 +184,18 @@ def simulate_plan(
         [b.planning_seconds for b in plan.blocks], monitor.collisions, plan,
     )
     return result, station
+
+
+def in_play(plan: Plan, phase: Phase) -> set[int] | None:
+    """The blocks that may move in ``phase``: the block it handles, and from its descent on the placed
+    blocks it is set down on or lowered in between; None (every block) outside a block's cycle, as in the
+    final settle that judges the finished structure."""
+    if phase.block_id is None:
+        return None
+    if phase.name not in _SETTING_DOWN:
+        return {phase.block_id}
+    bp = next(b for b in plan.blocks if b.id == phase.block_id)
+    return {phase.block_id, *bp.supports, *bp.slot_walls}
 
 
 def _poses(plant, context, station: Station, structure: Structure) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -50,7 +50,6 @@ class HandControllerConfig:
 @dataclass
 class PadContactConfig:
     friction: float = 1.0
-    hydroelastic_modulus: float = 1e7
     dissipation: float = 5.0
 
 

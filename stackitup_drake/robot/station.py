@@ -5,13 +5,15 @@ Contact is the stability judge's (stability/sim.py: compliant-hydroelastic block
 "lagged" solver), so the finished structure stands as the judge says it would. The station steps at 1 ms
 (the scenario's plant_config), the judge at 0.5 ms: the judge's smaller step matters only for the top
 blocks of stacks taller than about 20 cm within 1-5 mm of their knife edge, and halves the robot
-simulation's speed. The finger pads get compliant-hydroelastic rubber: the block is held by friction over
-a contact patch.
+simulation's speed. The finger pads are rigid hydroelastic: the block is held by friction over a contact
+patch that its own compliance shapes (compliant pads, as rubber is, cost a carried block's every step
+twice as much). Blocks that take no part in the current pick and place are held still (IdleBlocks): the
+station would otherwise spend most of its time on contacts that nothing disturbs.
 
 The two fingers are coupled (a SAP coupler constraint, as the real hand's mimic joint). Control: every
 arm joint and finger is a PD-controlled actuator of the plant (Drake's implicit PD in the
 SAP solver, stable at Franka's stiff joint-impedance gains). The arm adds an inverse-dynamics
-feedforward of the planned motion (gravity, Coriolis, M qddot); each finger's force is clamped at the
+feedforward of the planned motion (gravity, Coriolis, joint damping, M qddot); each finger's force is clamped at the
 scenario's grasp force by its actuator's effort limit, so commanding a closed hand squeezes the block
 with that force.
 """
@@ -22,8 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import (
-    AddCompliantHydroelasticProperties,
     AddContactMaterial,
+    AddRigidHydroelasticProperties,
+    CollisionFilterDeclaration,
     Meshcat,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
@@ -35,9 +38,10 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex, MultibodyForces, PdControllerGains, RigidBody
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, TrajectorySource
+from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains, RigidBody
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import AffineSystem, ConstantVectorSource, MatrixGain, TrajectorySource
 from pydrake.trajectories import Trajectory
 
 from stackitup_drake.blocks import BlockLibrary, Structure
@@ -58,36 +62,76 @@ class Station:
     hand: ModelInstanceIndex
     blocks: dict[int, RigidBody]  # by block id
     robot_bodies: list[RigidBody]
+    table: RigidBody
 
 
-class InverseDynamicsFeedforward(LeafSystem):
-    """tau = M(q_d) qddot_d + C(q_d, v_d) v_d - tau_g(q_d) for the arm, from the planned motion, on a
-    plant holding only the FR3 and the hand (the fingers open)."""
+class IdleBlocks:
+    """Holds still the blocks that take no part in the current pick and place, as if welded where they lie:
+    each is locked (its velocities held at zero in the contact solve) and its contacts with the table and
+    with the other idle blocks are not computed. A build station spends most of its time on contacts
+    between blocks that nothing touches (the supply area, the finished part of the structure); the robot
+    and the blocks in play still touch idle blocks as usual, and a collision with one is still seen. Call
+    :meth:`hold` between simulator steps, with the ids of the blocks in play (None: every block)."""
+
+    def __init__(self, station: Station):
+        self._station = station
+        self._filter = None
+        self._held: set[int] = set()
+
+    def hold(self, root_context, in_play: set[int] | None) -> None:
+        station = self._station
+        idle = set() if in_play is None else set(station.blocks) - set(in_play)
+        if idle == self._held:
+            return
+        plant_context = station.plant.GetMyMutableContextFromRoot(root_context)
+        for block_id, body in station.blocks.items():
+            (body.Lock if block_id in idle else body.Unlock)(plant_context)
+        manager = station.scene_graph.collision_filter_manager(
+            station.scene_graph.GetMyMutableContextFromRoot(root_context))
+        if self._filter is not None:
+            manager.RemoveDeclaration(self._filter)
+            self._filter = None
+        if idle:
+            geometries = station.plant.CollectRegisteredGeometries(
+                [station.blocks[i] for i in sorted(idle)] + [station.table])
+            self._filter = manager.ApplyTransient(CollisionFilterDeclaration().ExcludeWithin(geometries))
+        self._held = idle
+
+
+class InverseDynamicsFeedforward(Diagram):
+    """tau = M(q_d) qddot_d + C(q_d, v_d) v_d + D v_d - tau_g(q_d) for the arm (D: the joint damping),
+    from the planned motion (inputs desired_state [q, v] and desired_acceleration), on a plant holding
+    only the FR3 and the hand with its fingers open and still. Drake's InverseDynamics does the work; two
+    linear maps add and drop the fingers."""
 
     def __init__(self, scenario: Scenario):
         super().__init__()
-        from pydrake.multibody.plant import MultibodyPlant as Plant
-
-        self._plant = Plant(0.0)
-        parser = Parser(self._plant)
+        # Held here: InverseDynamics only refers to its plant.
+        self._plant = plant = MultibodyPlant(0.0)
+        parser = Parser(plant)
         parser.package_map().Add(fr3.FR3_PACKAGE, str(fr3.FR3_MODEL_DIR))
-        ProcessModelDirectives(scenario.model_directives(), self._plant, parser)
-        self._plant.Finalize()
-        self._context = self._plant.CreateDefaultContext()
-        self._forces = MultibodyForces(self._plant)
-        self.DeclareVectorInputPort("desired_state", 14)
-        self.DeclareVectorInputPort("desired_acceleration", 7)
-        self.DeclareVectorOutputPort("actuation", 7, self._calc)
-
-    def _calc(self, context, output: BasicVector) -> None:
-        x = self.get_input_port(0).Eval(context)
-        a = self.get_input_port(1).Eval(context)
-        self._plant.SetPositions(self._context, np.concatenate([x[:7], [0.04, 0.04]]))
-        self._plant.SetVelocities(self._context, np.concatenate([x[7:], [0.0, 0.0]]))
-        tau = self._plant.CalcInverseDynamics(self._context, np.concatenate([a, [0.0, 0.0]]), self._forces)
-        # CalcInverseDynamics applies only the given external forces, not gravity.
-        tau -= self._plant.CalcGravityGeneralizedForces(self._context)
-        output.SetFromVector(tau[:7])
+        ProcessModelDirectives(scenario.model_directives(), plant, parser)
+        plant.Finalize()
+        arm, fingers = 7, plant.num_positions() - 7
+        builder = DiagramBuilder()
+        # [q, v] -> [q, open fingers, v, 0]: a stateless affine system, y = D u + y0.
+        D = np.zeros((2 * (arm + fingers), 2 * arm))
+        D[:arm, :arm] = D[arm + fingers:2 * arm + fingers, arm:] = np.eye(arm)
+        y0 = np.zeros(2 * (arm + fingers))
+        y0[arm:arm + fingers] = fr3.FINGER_POSITION_UPPER
+        state = builder.AddNamedSystem("with_fingers", AffineSystem(
+            np.zeros((0, 0)), np.zeros((0, 2 * arm)), np.zeros(0), np.zeros((2 * (arm + fingers), 0)), D, y0))
+        accel = builder.AddNamedSystem("with_finger_acceleration", MatrixGain(np.eye(arm + fingers, arm)))
+        dynamics = builder.AddNamedSystem("inverse_dynamics", InverseDynamics(plant))
+        arm_only = builder.AddNamedSystem("arm_torques", MatrixGain(np.eye(arm, arm + fingers)))
+        builder.Connect(state.get_output_port(), dynamics.get_input_port_estimated_state())
+        builder.Connect(accel.get_output_port(), dynamics.get_input_port_desired_acceleration())
+        builder.Connect(dynamics.get_output_port_generalized_force(), arm_only.get_input_port())
+        builder.ExportInput(state.get_input_port(), "desired_state")
+        builder.ExportInput(accel.get_input_port(), "desired_acceleration")
+        builder.ExportOutput(arm_only.get_output_port(), "actuation")
+        builder.BuildInto(self)
+        self.set_name("inverse_dynamics_feedforward")
 
 
 def _pad_properties(scenario: Scenario) -> ProximityProperties:
@@ -95,7 +139,7 @@ def _pad_properties(scenario: Scenario) -> ProximityProperties:
     props = ProximityProperties()
     AddContactMaterial(dissipation=cfg.dissipation, friction=CoulombFriction(cfg.friction, cfg.friction),
                        properties=props)
-    AddCompliantHydroelasticProperties(0.01, cfg.hydroelastic_modulus, props)
+    AddRigidHydroelasticProperties(props)
     return props
 
 
@@ -115,7 +159,7 @@ def build_station(
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     # The table and blocks first: sim.add_blocks adds bodies to the default model instance, which the
     # plant allows only while no other model instance exists.
-    add_table(plant, settings)
+    table = add_table(plant, settings)
     bodies = add_blocks(plant, structure, block_masses(structure, library, settings.density), settings, library)
     for body, position in zip(bodies, start_positions):
         plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(position))
@@ -138,7 +182,7 @@ def build_station(
     finger1, finger2 = (plant.GetJointByName(name, hand) for name in fr3.FINGER_JOINT_NAMES)
     plant.AddCouplerConstraint(finger1, finger2, 1.0, 0.0)
     plant.Finalize()
-    fr3.filter_table_collisions(plant, scene_graph, arm, [plant.world_body()])
+    fr3.filter_table_collisions(plant, scene_graph, arm, [table])
     inspector = scene_graph.model_inspector()
     for finger in FINGER_BODIES:
         for gid in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(finger, hand)):
@@ -147,7 +191,7 @@ def build_station(
 
     arm_source = builder.AddNamedSystem("arm_reference", TrajectorySource(arm_trajectory, 1))
     arm_accel = builder.AddNamedSystem("arm_acceleration", TrajectorySource(arm_trajectory.MakeDerivative(2)))
-    feedforward = builder.AddNamedSystem("inverse_dynamics_feedforward", InverseDynamicsFeedforward(scenario))
+    feedforward = builder.AddSystem(InverseDynamicsFeedforward(scenario))
     builder.Connect(arm_source.get_output_port(), plant.get_desired_state_input_port(arm))
     builder.Connect(arm_source.get_output_port(), feedforward.get_input_port(0))
     builder.Connect(arm_accel.get_output_port(), feedforward.get_input_port(1))
@@ -166,6 +210,6 @@ def build_station(
     robot_bodies = [plant.get_body(b) for inst in (arm, hand) for b in plant.GetBodyIndices(inst)]
     return Station(
         builder.Build(), plant, scene_graph, arm, hand, {b.id: body for b, body in zip(structure.blocks, bodies)},
-        robot_bodies,
+        robot_bodies, table,
     )
 

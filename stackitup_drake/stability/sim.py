@@ -14,6 +14,7 @@ spheres on every block's 8 corners) was rejected: when neither block's corner li
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -24,6 +25,7 @@ from pydrake.geometry import (
     AddContactMaterial,
     AddRigidHydroelasticProperties,
     Box,
+    HalfSpace,
     Meshcat,
     MeshcatVisualizer,
     ProximityProperties,
@@ -53,8 +55,19 @@ from stackitup_drake.stability.geometry import (
 from stackitup_drake.stability.lp import lp_stability
 
 TABLE_SIZE = (2.0, 2.0, 0.1)
-TABLE_MARGIN = 0.5  # m of table beyond the outermost block, where toppled blocks land
+TABLE_MARGIN = 0.5  # m of table drawn beyond the outermost block
 _GREY = (0.6, 0.6, 0.6)
+
+
+class _NoDeformableHalfSpaceNotice(logging.Filter):
+    """Drake says once per process that a rigid half-space gets no deformable contact; the judges have no
+    deformable bodies, so it would only confuse a user reading the build's output."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "half spaces are not currently supported for deformable contact" not in record.getMessage()
+
+
+logging.getLogger("drake").addFilter(_NoDeformableHalfSpaceNotice())
 
 
 @dataclass(frozen=True)
@@ -183,21 +196,28 @@ def _material(settings: SimSettings) -> ProximityProperties:
 
 def add_table(
     plant: MultibodyPlant, settings: SimSettings = DEFAULT_SETTINGS, covering: Structure | None = None
-) -> None:
-    """Weld a rigid-hydroelastic table to the world with its top face at z = 0: TABLE_SIZE, centred on the
-    origin, or grown to reach TABLE_MARGIN beyond every block of ``covering`` (a wide structure's far
-    blocks would otherwise stand on nothing)."""
+) -> RigidBody:
+    """Weld a rigid-hydroelastic table to the world with its top face at z = 0, and return its body. In
+    contact it is a half-space: a box's top face gives the same contact patch but costs more (with a box,
+    the strict check of 2-10 block structures took 1.2-1.5x as long, and the build station with eight
+    blocks in its supply area 1.8x), and a half-space has no edge for a far or toppled block to fall past.
+    It is drawn as a TABLE_SIZE slab centred on the origin, grown to reach TABLE_MARGIN beyond every block
+    of ``covering``. A body welded to the world, not the world itself, carries it: Drake 1.51 crashes
+    when a locked body (the build station's idle blocks) shares a plant with contact on the world body."""
     size, centre = np.array(TABLE_SIZE), np.zeros(2)
     if covering is not None and covering.blocks:
         lo, hi = covering.lo_hi()
         low = np.minimum(lo[:, :2].min(axis=0) - TABLE_MARGIN, -size[:2] / 2)
         high = np.maximum(hi[:, :2].max(axis=0) + TABLE_MARGIN, size[:2] / 2)
         size[:2], centre = high - low, (low + high) / 2
+    table = plant.AddRigidBody("table", SpatialInertia.SolidBoxWithMass(1.0, *size))  # welded: no dynamics
+    plant.WeldFrames(plant.world_frame(), table.body_frame())
     props = _material(settings)
-    AddRigidHydroelasticProperties(float(max(size)), props)
+    AddRigidHydroelasticProperties(props)
+    plant.RegisterCollisionGeometry(table, RigidTransform(), HalfSpace(), "table", props)
     X_WT = RigidTransform([centre[0], centre[1], -size[2] / 2])
-    plant.RegisterCollisionGeometry(plant.world_body(), X_WT, Box(*size), "table", props)
-    plant.RegisterVisualGeometry(plant.world_body(), X_WT, Box(*size), "table", [0.8, 0.7, 0.55, 1.0])
+    plant.RegisterVisualGeometry(table, X_WT, Box(*size), "table", [0.8, 0.7, 0.55, 1.0])
+    return table
 
 
 def add_blocks(
