@@ -20,12 +20,16 @@ def test_committed_diagrams_are_current():
 def test_sources_are_deterministic():
     first = render.sources()
     assert first == render.sources()  # fresh systems get fresh ids: the normalisation hides them
-    assert set(first) == {"pipeline", "design", "stability_scene", "fr3_station"}
+    assert set(first) == {"pipeline", "design", "stability_scene", "fr3_station", "fr3_execution"}
     for name in ("sketch_to_graph", "diffusion_grounding", "stability_evaluator", "hidden_support_update",
                  "assembly_planner", "motion_planner", "fr3_station"):
         assert f"name={name}" in first["pipeline"], name
     assert "name=fr3_station" not in first["design"]
     assert "MultibodyPlant" in first["fr3_station"] and "inverse_dynamics_feedforward" in first["fr3_station"]
+    for port in ("fr3.desired_state", "fr3.desired_acceleration", "hand.desired_state", "fr3.state_estimated",
+                 "hand.state_measured", "body_poses", "contact_results"):
+        assert port in first["fr3_station"] and port in first["fr3_execution"], port
+    assert "name=plan_follower" in first["fr3_execution"] and "name=fr3_build_station" in first["fr3_execution"]
 
 
 @pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz is not installed")

@@ -6,16 +6,15 @@ import json
 
 import pytest
 from pydrake.math import RigidTransform
-from pydrake.systems.analysis import Simulator
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.cli import main
 from stackitup_drake.robot import fr3_model as fr3
-from stackitup_drake.robot.execute import ContactMonitor, in_play
+from stackitup_drake.robot.execute import BuildRun, ContactMonitor, in_play
 from stackitup_drake.robot.planner import Planner
 from stackitup_drake.robot.scenario import load_scenario
-from stackitup_drake.robot.station import IdleBlocks, build_station
-from stackitup_drake.robot.timeline import Phase, build_timeline
+from stackitup_drake.robot.station import IdleBlocks
+from stackitup_drake.robot.timeline import Phase
 
 LIB = BlockLibrary.default()
 
@@ -72,12 +71,10 @@ def test_contact_monitor_catches_the_arm_and_the_carried_block():
     bridge = Structure([block(0, "column", -0.05, 0.0), block(1, "column", 0.05, 0.0), block(2, "bar", 0.0, 0.10)])
     scenario = load_scenario()
     plan = Planner(scenario, LIB, seed=0).plan(bridge)
-    timeline = build_timeline(plan, scenario.hand_controller)
-    station = build_station(scenario, bridge, plan.supply, timeline.arm, timeline.finger, LIB)
+    run = BuildRun(plan, scenario, LIB)
+    station, simulator, root = run.station, run.simulator, run.root
     monitor = ContactMonitor(station, plan)
     plant = station.plant
-    simulator = Simulator(station.diagram)
-    root = simulator.get_mutable_context()
     context = plant.GetMyMutableContextFromRoot(root)
     plant.SetPositions(context, station.arm, fr3.Q_READY)
 
@@ -133,10 +130,9 @@ def test_idle_blocks_hold_still_until_in_play():
     structure = Structure(blocks)
     scenario = load_scenario()
     plan = Planner(scenario, LIB, seed=0).plan(structure)
-    timeline = build_timeline(plan, scenario.hand_controller)
-    station = build_station(scenario, structure, plan.supply, timeline.arm, timeline.finger, LIB)
-    plant, simulator = station.plant, Simulator(station.diagram)
-    root = simulator.get_mutable_context()
+    run = BuildRun(plan, scenario, LIB)
+    station, simulator, root = run.station, run.simulator, run.root
+    plant = station.plant
     context = plant.GetMyMutableContextFromRoot(root)
     plant.SetFreeBodyPose(context, station.blocks[1], RigidTransform([0.3, -0.3, 0.2]))
     idle = IdleBlocks(station)

@@ -10,6 +10,7 @@ plan_trajectory.csv) and a self-contained Meshcat replay (replay.html).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,7 +26,7 @@ from stackitup_drake.robot.export import plan_to_dict, trajectory_csv
 from stackitup_drake.robot.order import BuildabilityError
 from stackitup_drake.robot.planner import Plan, Planner
 from stackitup_drake.robot.scenario import Scenario, load_scenario
-from stackitup_drake.robot.station import IdleBlocks, Station, build_station
+from stackitup_drake.robot.station import IdleBlocks, PlanFollower, Station, build_station, execution_diagram
 from stackitup_drake.robot.timeline import Phase, build_timeline
 from stackitup_drake.stability.sim import DEFAULT_SETTINGS
 
@@ -125,6 +126,54 @@ class ContactMonitor:
                     self.collisions.append(Collision(t, f"carried block {held}", touched, phase.name))
 
 
+class BuildRun:
+    """One simulated build: the station (built for the plan's blocks, at their supply poses) and the
+    PlanFollower in one execution Diagram and one Simulator. :meth:`advance_to` steps it in _MONITOR_DT
+    chunks: before each it holds still the blocks the current phase does not handle (IdleBlocks), after
+    each it checks the contacts (ContactMonitor). ``prepare`` may change the station before its contexts
+    exist (add a renderer)."""
+
+    def __init__(self, plan: Plan, scenario: Scenario, library: BlockLibrary | None, *,
+                 meshcat: Meshcat | None = None, prepare: Callable[[Station], None] | None = None):
+        self.plan = plan
+        self.timeline = build_timeline(plan, scenario.hand_controller)
+        self.station = build_station(scenario, plan.structure, plan.supply, library, meshcat=meshcat)
+        if prepare is not None:
+            prepare(self.station)
+        self.diagram = execution_diagram(self.station, PlanFollower(self.timeline.arm, self.timeline.finger))
+        self.simulator = Simulator(self.diagram)
+        self.root = self.simulator.get_mutable_context()
+        self.monitor = ContactMonitor(self.station, plan)
+        self.standing_start: list | None = None  # the block poses when the finished structure is let go
+        self._idle = IdleBlocks(self.station)
+        self._phase = 0
+        self.simulator.Initialize()
+
+    def advance_to(self, t: float) -> None:
+        phases = self.timeline.phases
+        while self.root.get_time() < t:
+            now = self.root.get_time()
+            while self._phase + 1 < len(phases) and phases[self._phase].t1 <= now:
+                self._phase += 1
+            phase = phases[self._phase]
+            self._idle.hold(self.root, in_play(self.plan, phase))
+            if phase.name == "settle" and self.standing_start is None:
+                self.standing_start = self.poses()
+            last = self._phase + 1 == len(phases)
+            self.simulator.AdvanceTo(min(now + _MONITOR_DT, t if last else min(t, phase.t1)))
+            self.monitor.check(self.root, phase)
+
+    def poses(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(position, rotation matrix) of every block, in structure order."""
+        plant = self.station.plant
+        context = plant.GetMyContextFromRoot(self.root)
+        out = []
+        for block in self.plan.structure.blocks:
+            X = plant.EvalBodyPoseInWorld(context, self.station.blocks[block.id])
+            out.append((X.translation().copy(), X.rotation().matrix().copy()))
+        return out
+
+
 def simulate_plan(
     plan: Plan,
     scenario: Scenario,
@@ -133,29 +182,16 @@ def simulate_plan(
     meshcat: Meshcat | None = None,
     progress: bool = True,
 ) -> tuple[ExecutionResult, Station]:
-    timeline = build_timeline(plan, scenario.hand_controller)
     structure = plan.structure
-    station = build_station(scenario, structure, plan.supply, timeline.arm, timeline.finger, library, meshcat=meshcat)
-    simulator = Simulator(station.diagram)
-    monitor = ContactMonitor(station, plan)
-    plant = station.plant
-    context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
     if meshcat is not None:
         meshcat.StartRecording(set_visualizations_while_recording=False)
+    run = BuildRun(plan, scenario, library, meshcat=meshcat)
+    timeline = run.timeline
     start = time.perf_counter()
-    simulator.Initialize()
-    root = simulator.get_mutable_context()
-    standing_start = None
-    idle = IdleBlocks(station)
     with tqdm(total=round(timeline.duration, 1), unit="sim s", desc="simulating", disable=not progress,
               bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]") as bar:
         for phase in timeline.phases:
-            idle.hold(root, in_play(plan, phase))
-            if phase.name == "settle":
-                standing_start = _poses(plant, context, station, structure)
-            while root.get_time() < phase.t1:
-                simulator.AdvanceTo(min(root.get_time() + _MONITOR_DT, phase.t1))
-                monitor.check(root, phase)
+            run.advance_to(phase.t1)
             bar.set_postfix_str(f"block {phase.block_id} {phase.name}" if phase.block_id is not None else phase.name)
             bar.update(round(phase.t1, 1) - bar.n)
     wall = time.perf_counter() - start
@@ -163,7 +199,7 @@ def simulate_plan(
         meshcat.StopRecording()
         meshcat.PublishRecording()
 
-    final = _poses(plant, context, station, structure)
+    final, standing_start, monitor, simulator = run.poses(), run.standing_start, run.monitor, run.simulator
     blocks = []
     within = []
     for k, block in enumerate(structure.blocks):
@@ -183,7 +219,7 @@ def simulate_plan(
         success, stability, blocks, float(simulator.get_context().get_time()), wall, plan.planning_seconds,
         [b.planning_seconds for b in plan.blocks], monitor.collisions, plan,
     )
-    return result, station
+    return result, run.station
 
 
 def in_play(plan: Plan, phase: Phase) -> set[int] | None:
@@ -196,14 +232,6 @@ def in_play(plan: Plan, phase: Phase) -> set[int] | None:
         return {phase.block_id}
     bp = next(b for b in plan.blocks if b.id == phase.block_id)
     return {phase.block_id, *bp.supports, *bp.slot_walls}
-
-
-def _poses(plant, context, station: Station, structure: Structure) -> list[tuple[np.ndarray, np.ndarray]]:
-    out = []
-    for block in structure.blocks:
-        X = plant.EvalBodyPoseInWorld(context, station.blocks[block.id])
-        out.append((X.translation().copy(), X.rotation().matrix().copy()))
-    return out
 
 
 def _angle(R1: np.ndarray, R2: np.ndarray) -> float:

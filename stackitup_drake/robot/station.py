@@ -1,5 +1,9 @@
-"""The simulated build station: the scenario's FR3 and hand on the table, the blocks in the supply area,
-joint-level controllers and the planned joint trajectories as their references.
+"""The simulated build station: the scenario's FR3 and hand on the table, the blocks in the supply area and
+the joint-level controllers, as a Diagram with named ports (STATION_INPUTS: the arm's desired state and
+acceleration, one finger's desired state; STATION_OUTPUTS: the arm's and hand's measured state, the body
+poses, the contact results, the query object), in the style of a hardware station. A controller drives it
+through its inputs: :class:`PlanFollower` plays the planned trajectories, and :func:`execution_diagram`
+puts the two in one Diagram.
 
 Contact is the stability judge's (stability/sim.py: compliant-hydroelastic blocks on a rigid table, SAP
 "lagged" solver), so the finished structure stands as the judge says it would. The station steps at 1 ms
@@ -41,7 +45,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, Multibod
 from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains, RigidBody
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import AffineSystem, ConstantVectorSource, MatrixGain, TrajectorySource
+from pydrake.systems.primitives import AffineSystem, ConstantVectorSource, MatrixGain, PassThrough, TrajectorySource
 from pydrake.trajectories import Trajectory
 
 from stackitup_drake.blocks import BlockLibrary, Structure
@@ -51,6 +55,8 @@ from stackitup_drake.stability.geometry import block_masses
 from stackitup_drake.stability.sim import DEFAULT_SETTINGS, SimSettings, add_blocks, add_table
 
 FINGER_BODIES = ("fr3_leftfinger", "fr3_rightfinger")
+STATION_INPUTS = ("fr3.desired_state", "fr3.desired_acceleration", "hand.desired_state")
+STATION_OUTPUTS = ("fr3.state_estimated", "hand.state_measured", "body_poses", "contact_results", "query_object")
 
 
 @dataclass
@@ -147,14 +153,13 @@ def build_station(
     scenario: Scenario,
     structure: Structure,
     start_positions: np.ndarray,
-    arm_trajectory: Trajectory,
-    finger_trajectory: Trajectory,
     library: BlockLibrary | None = None,
     settings: SimSettings = DEFAULT_SETTINGS,
     meshcat: Meshcat | None = None,
 ) -> Station:
-    """The station with the blocks of ``structure`` at ``start_positions`` (N, 3), the arm following
-    ``arm_trajectory`` (7 joints) and each finger ``finger_trajectory`` (1 value: the joint position)."""
+    """The station with the blocks of ``structure`` at ``start_positions`` (N, 3), as a Diagram with named
+    ports (STATION_INPUTS, STATION_OUTPUTS): the arm and hand controllers are inside, their references come
+    in through the input ports (from a PlanFollower, or any controller of the same ports)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     # The table and blocks first: sim.add_blocks adds bodies to the default model instance, which the
@@ -189,27 +194,64 @@ def build_station(
             assert inspector.GetProperties(gid, Role.kProximity) is not None
             scene_graph.AssignRole(plant.get_source_id(), gid, _pad_properties(scenario), RoleAssign.kReplace)
 
-    arm_source = builder.AddNamedSystem("arm_reference", TrajectorySource(arm_trajectory, 1))
-    arm_accel = builder.AddNamedSystem("arm_acceleration", TrajectorySource(arm_trajectory.MakeDerivative(2)))
+    # The arm: the plant's implicit PD towards fr3.desired_state, plus the inverse-dynamics feedforward.
     feedforward = builder.AddSystem(InverseDynamicsFeedforward(scenario))
-    builder.Connect(arm_source.get_output_port(), plant.get_desired_state_input_port(arm))
-    builder.Connect(arm_source.get_output_port(), feedforward.get_input_port(0))
-    builder.Connect(arm_accel.get_output_port(), feedforward.get_input_port(1))
-    builder.Connect(feedforward.get_output_port(), plant.get_actuation_input_port(arm))
-
-    # The finger reference [q, qdot] of one finger, fanned out to both: [q, q, qdot, qdot].
-    finger_source = builder.AddNamedSystem("hand_reference", TrajectorySource(finger_trajectory, 1))
+    arm_reference = builder.AddNamedSystem("fr3_reference", PassThrough(14))
+    builder.Connect(arm_reference.get_output_port(), plant.get_desired_state_input_port(arm))
+    builder.Connect(arm_reference.get_output_port(), feedforward.GetInputPort("desired_state"))
+    builder.Connect(feedforward.GetOutputPort("actuation"), plant.get_actuation_input_port(arm))
+    builder.ExportInput(arm_reference.get_input_port(), "fr3.desired_state")
+    builder.ExportInput(feedforward.GetInputPort("desired_acceleration"), "fr3.desired_acceleration")
+    # The hand: one finger's reference [q, qdot], fanned out to both: [q, q, qdot, qdot].
     fan_out = builder.AddNamedSystem("hand_fan_out", MatrixGain(np.array([[1, 0], [1, 0], [0, 1], [0, 1]], float)))
-    builder.Connect(finger_source.get_output_port(), fan_out.get_input_port())
     builder.Connect(fan_out.get_output_port(), plant.get_desired_state_input_port(hand))
+    builder.ExportInput(fan_out.get_input_port(), "hand.desired_state")
     zero = builder.AddSystem(ConstantVectorSource(np.zeros(2)))
     builder.Connect(zero.get_output_port(), plant.get_actuation_input_port(hand))
 
+    builder.ExportOutput(plant.get_state_output_port(arm), "fr3.state_estimated")
+    builder.ExportOutput(plant.get_state_output_port(hand), "hand.state_measured")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 30))
+    diagram = builder.Build()
+    diagram.set_name("fr3_build_station")
     robot_bodies = [plant.get_body(b) for inst in (arm, hand) for b in plant.GetBodyIndices(inst)]
     return Station(
-        builder.Build(), plant, scene_graph, arm, hand, {b.id: body for b, body in zip(structure.blocks, bodies)},
+        diagram, plant, scene_graph, arm, hand, {b.id: body for b, body in zip(structure.blocks, bodies)},
         robot_bodies, table,
     )
 
+
+class PlanFollower(Diagram):
+    """The open-loop controller of the station: the planned arm motion and finger command as references
+    (outputs fr3.desired_state, fr3.desired_acceleration and hand.desired_state, the station's inputs)."""
+
+    def __init__(self, arm_trajectory: Trajectory, finger_trajectory: Trajectory):
+        super().__init__()
+        builder = DiagramBuilder()
+        arm = builder.AddNamedSystem("arm_reference", TrajectorySource(arm_trajectory, 1))
+        accel = builder.AddNamedSystem("arm_acceleration", TrajectorySource(arm_trajectory.MakeDerivative(2)))
+        finger = builder.AddNamedSystem("hand_reference", TrajectorySource(finger_trajectory, 1))
+        builder.ExportOutput(arm.get_output_port(), "fr3.desired_state")
+        builder.ExportOutput(accel.get_output_port(), "fr3.desired_acceleration")
+        builder.ExportOutput(finger.get_output_port(), "hand.desired_state")
+        builder.BuildInto(self)
+        self.set_name("plan_follower")
+
+
+def execution_diagram(station: Station, controller: Diagram) -> Diagram:
+    """The station and a controller in one Diagram, every station input fed by the controller's output
+    of the same name (STATION_INPUTS); the station's outputs stay exported under their names."""
+    builder = DiagramBuilder()
+    builder.AddSystem(station.diagram)
+    builder.AddSystem(controller)
+    for name in STATION_INPUTS:
+        builder.Connect(controller.GetOutputPort(name), station.diagram.GetInputPort(name))
+    for name in STATION_OUTPUTS:
+        builder.ExportOutput(station.diagram.GetOutputPort(name), name)
+    diagram = builder.Build()
+    diagram.set_name("fr3_execution")
+    return diagram

@@ -40,7 +40,7 @@ from stackitup_drake.design.loop import (
 from stackitup_drake.design.pipeline import BuildResult, finish
 from stackitup_drake.diffusion.sampler import RelationModels
 from stackitup_drake.grounding.ground import GroundingResult
-from stackitup_drake.relations import RelationGraph, graph_from_sketch
+from stackitup_drake.relations import graph_from_sketch
 from stackitup_drake.sketch import Sketch
 
 STAGE_PERIOD = 1.0  # s of pipeline time per forward-backward iteration and per later stage

@@ -85,21 +85,31 @@ def stability_scene_dot() -> str:
 
 
 def station_dot() -> str:
-    """The FR3 station that FR3Station builds and simulates (two blocks shown, holding trajectories)."""
+    """The FR3 build station, with its named ports (two blocks shown)."""
+    return _execution(max_depth=1, station_only=True)
+
+
+def execution_dot() -> str:
+    """The execution Diagram: the PlanFollower driving the station through its ports."""
+    return _execution(max_depth=1, station_only=False)
+
+
+def _execution(max_depth: int, station_only: bool) -> str:
     from pydrake.trajectories import PiecewisePolynomial
 
     from stackitup_drake.robot import fr3_model as fr3
     from stackitup_drake.robot.scenario import load_scenario
-    from stackitup_drake.robot.station import build_station
+    from stackitup_drake.robot.station import PlanFollower, build_station, execution_diagram
     from stackitup_drake.robot.supply import supply_positions
 
     lib, structure = _example_structure()
     scenario = load_scenario(None)
+    station = build_station(scenario, structure, supply_positions(structure, scenario), lib)
+    if station_only:
+        return station.diagram.GetGraphvizString(max_depth=max_depth)
     arm = PiecewisePolynomial.ZeroOrderHold([0.0, 1.0], np.tile(np.array(fr3.Q_READY)[:, None], 2))
     finger = PiecewisePolynomial.ZeroOrderHold([0.0, 1.0], np.full((1, 2), fr3.FINGER_POSITION_UPPER))
-    station = build_station(scenario, structure, supply_positions(structure, scenario), arm, finger, lib)
-    station.diagram.set_name("fr3_build_station")
-    return station.diagram.GetGraphvizString(max_depth=1)
+    return execution_diagram(station, PlanFollower(arm, finger)).GetGraphvizString(max_depth=max_depth)
 
 
 DIAGRAMS: dict[str, Callable[[], str]] = {
@@ -107,6 +117,7 @@ DIAGRAMS: dict[str, Callable[[], str]] = {
     "design": design_dot,
     "stability_scene": stability_scene_dot,
     "fr3_station": station_dot,
+    "fr3_execution": execution_dot,
 }
 
 

@@ -7,10 +7,10 @@ They call the same functions, in the same order and with the same random stream,
 so the Diagram builds a structure exactly as `stackitup execute` does.
 
 The station's MultibodyPlant holds one body per block of the structure, which the pipeline knows only once
-the grounding loop is over; so :class:`FR3Station` builds the station Diagram
-(:func:`stackitup_drake.robot.station.build_station`: plant, implicit-PD arm and hand, inverse-dynamics
-feedforward, the plan's trajectories as references) when the plan arrives, and runs it in its own Simulator
-within one event, like :class:`StabilityEvaluator` runs the blocks' plant.
+the grounding loop is over; so :class:`FR3Station` builds the execution Diagram
+(:class:`stackitup_drake.robot.execute.BuildRun`: the station with its named ports, driven by a
+PlanFollower) when the plan arrives, and runs it in its own Simulator within one event, like
+:class:`StabilityEvaluator` runs the blocks' plant.
 """
 
 from __future__ import annotations

@@ -1,10 +1,11 @@
-"""Pictures of the robot building a planned structure: the station Diagram (as FR3Station builds it) with a
-VTK renderer added to its SceneGraph, simulated again and photographed at chosen moments.
+"""Pictures of the robot building a planned structure: the execution Diagram (robot.execute.BuildRun, as
+`execute` runs it) with a VTK renderer added to the station's SceneGraph, simulated again and photographed
+at chosen moments.
 
     images = build_snapshots(plan, scenario, library)      # after each block is released, and at the end
     write_strip("build.png", images)
 
-The re-simulation is the same deterministic run as FR3Station's (same plan, same station, same step).
+The re-simulation is the same deterministic run as `execute`'s (same plan, same Diagram, same steps).
 """
 
 from __future__ import annotations
@@ -18,13 +19,12 @@ from pydrake.geometry import (
     RenderEngineVtkParams,
 )
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import CameraInfo
 
 from stackitup_drake.blocks import BlockLibrary
 from stackitup_drake.robot.planner import Plan
 from stackitup_drake.robot.scenario import Scenario
-from stackitup_drake.robot.station import build_station
+from stackitup_drake.robot.execute import BuildRun
 from stackitup_drake.robot.timeline import build_timeline
 from stackitup_drake.viz.images import rgb_to_bgr
 
@@ -53,20 +53,18 @@ def build_snapshots(plan: Plan, scenario: Scenario, library: BlockLibrary | None
                     moments: list[tuple[str, float]] | None = None, width: int = 640, height: int = 480,
                     X_WC: RigidTransform | None = None) -> list[tuple[str, np.ndarray]]:
     """(caption, BGR image) at each moment (default: :func:`release_times`)."""
-    timeline = build_timeline(plan, scenario.hand_controller)
-    station = build_station(scenario, plan.structure, plan.supply, timeline.arm, timeline.finger, library)
-    station.scene_graph.AddRenderer("snapshots", MakeRenderEngineVtk(RenderEngineVtkParams()))
     camera = ColorRenderCamera(
         RenderCameraCore("snapshots", CameraInfo(width, height, np.pi / 4), ClippingRange(0.05, 10.0), RigidTransform()),
         False)
-    simulator = Simulator(station.diagram)
-    context = station.scene_graph.GetMyContextFromRoot(simulator.get_mutable_context())
+    run = BuildRun(plan, scenario, library, prepare=lambda station: station.scene_graph.AddRenderer(
+        "snapshots", MakeRenderEngineVtk(RenderEngineVtkParams())))
+    scene_graph = run.station.scene_graph
     X_WC = X_WC or camera_pose()
     images = []
     for caption, t in moments or release_times(plan, scenario):
-        simulator.AdvanceTo(t)
-        query = station.scene_graph.get_query_output_port().Eval(context)
-        image = query.RenderColorImage(camera, station.scene_graph.world_frame_id(), X_WC)
+        run.advance_to(t)
+        query = run.diagram.GetOutputPort("query_object").Eval(run.root)
+        image = query.RenderColorImage(camera, scene_graph.world_frame_id(), X_WC)
         images.append((caption, rgb_to_bgr(image.data)))
     return images
 
