@@ -449,11 +449,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "simulate", parents=[c["library"], c["seed"], c["grounding"], design, c["scenario"], c["weights"],
                              c["threads"]],
-        help="the whole pipeline as one Drake Diagram run by a Simulator: sketch -> structure -> FR3 building it",
-        description="Build the Diagram of LeafSystems (sketch to graph, diffusion grounding, stability judge, "
-        "hidden-support update, assembly planner, IK and trajectory optimisation, FR3 station; see diagrams/"
-        "pipeline.svg) and run it with a Simulator from the sketch to the built structure. Writes what `build` "
-        "and `execute` write. Exit status 1 when the simulated robot build fails. --seed seeds the grounding, "
+        help="the whole pipeline as Drake Diagrams run by Simulators: sketch -> structure -> FR3 building it",
+        description="Build the design Diagram of LeafSystems (sketch to graph, diffusion grounding, stability "
+        "judge, hidden-support update, assembly planner, IK and trajectory optimisation; see diagrams/"
+        "pipeline.svg) and run it with a Simulator from the sketch to the planned build; then build the "
+        "execution Diagram from the plan (the FR3 station driven through its ports; diagrams/fr3_execution.svg) "
+        "and run it with another. Writes what `build` and `execute` write. Exit status 1 when the simulated robot build fails. --seed seeds the grounding, "
         "--robot-seed the IK random restarts.",
     )
     p.add_argument("sketch", nargs="?", type=Path, help="raster or vector sketch (default: the shipped example)")
@@ -466,7 +467,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "diagrams",
         help="render every Drake diagram to SVG (DIR/*.svg), or --check that they are current",
-        description="Render the pipeline, design, stability-scene and FR3-station Diagrams with "
+        description="Render the pipeline, design, stability-scene, FR3-station and execution Diagrams with "
         "GetGraphvizString and pydot into DIR/NAME.dot and NAME.svg (DIR: --out, default diagrams/ of the "
         "current directory; in a checkout, run it from the repository root).",
     )

@@ -22,9 +22,10 @@ def test_sources_are_deterministic():
     assert first == render.sources()  # fresh systems get fresh ids: the normalisation hides them
     assert set(first) == {"pipeline", "design", "stability_scene", "fr3_station", "fr3_execution"}
     for name in ("sketch_to_graph", "diffusion_grounding", "stability_evaluator", "hidden_support_update",
-                 "assembly_planner", "motion_planner", "fr3_station"):
+                 "assembly_planner", "motion_planner"):
         assert f"name={name}" in first["pipeline"], name
-    assert "name=fr3_station" not in first["design"]
+    assert "name=motion_planner" not in first["design"]
+    assert "MultibodyPlant" not in first["pipeline"]  # the station is the execution Diagram's, not a stage
     assert "MultibodyPlant" in first["fr3_station"] and "inverse_dynamics_feedforward" in first["fr3_station"]
     for port in ("fr3.desired_state", "fr3.desired_acceleration", "hand.desired_state", "fr3.state_estimated",
                  "hand.state_measured", "body_poses", "contact_results"):

@@ -20,7 +20,8 @@ from stackitup_drake.cli import main
 from stackitup_drake.robot.planner import Planner
 from stackitup_drake.robot.scenario import load_scenario
 from stackitup_drake.systems import PipelineOptions, build_pipeline
-from stackitup_drake.systems.robot import AssemblyPlanner, FR3Station, MotionPlanner
+from stackitup_drake.robot.execute import simulate_plan
+from stackitup_drake.systems.robot import AssemblyPlanner, MotionPlanner
 
 DATA = Path(__file__).resolve().parent / "data"
 SKETCHES = DATA  # the suite's own sketches (../shared/sketches is a benchmark, not a fixture)
@@ -52,8 +53,8 @@ def test_diagram_has_the_stages_with_named_ports():
     d = pipeline.diagram
     names = {d.GetSubsystemByName(n).get_name() for n in (
         "sketch_file", "sketch_to_graph", "diffusion_grounding", "stability_evaluator", "hidden_support_update",
-        "structure_finisher", "assembly_planner", "motion_planner", "fr3_station")}
-    assert len(names) == 9
+        "structure_finisher", "assembly_planner", "motion_planner")}
+    assert len(names) == 8
     ports = {
         "sketch_to_graph": (["sketch_path"], ["sketch", "graph"]),
         "diffusion_grounding": (["request"], ["grounding", "structure"]),
@@ -62,14 +63,13 @@ def test_diagram_has_the_stages_with_named_ports():
         "structure_finisher": (["sketch_path", "sketch", "graph0", "run"], ["build", "structure"]),
         "assembly_planner": (["structure"], ["assembly", "order"]),
         "motion_planner": (["assembly"], ["plan", "timeline"]),
-        "fr3_station": (["plan"], ["execution", "success"]),
     }
     for name, (inputs, outputs) in ports.items():
         s = d.GetSubsystemByName(name)
         assert [s.get_input_port(k).get_name() for k in range(s.num_input_ports())] == inputs, name
         assert [s.get_output_port(k).get_name() for k in range(s.num_output_ports())] == outputs, name
     assert [d.get_output_port(k).get_name() for k in range(d.num_output_ports())] == [
-        "iterations", "build", "order", "plan", "execution"]
+        "iterations", "build", "order", "plan"]
     # The loop closes through state: the updater's request does not depend on its inputs at once, while
     # grounding and judging are direct feedthrough.
     update = d.GetSubsystemByName("hidden_support_update")
@@ -126,10 +126,8 @@ def test_robot_stages_plan_as_the_planner_and_build_one_block():
     source = builder.AddNamedSystem("structure", ConstantValueSource(AbstractValue.Make(structure)))
     assembly = builder.AddNamedSystem("assembly_planner", AssemblyPlanner(scenario, lib))
     motion = builder.AddNamedSystem("motion_planner", MotionPlanner(scenario, lib))
-    station = builder.AddNamedSystem("fr3_station", FR3Station(scenario, lib))
     builder.Connect(source.get_output_port(), assembly.get_input_port())
     builder.Connect(assembly.GetOutputPort("assembly"), motion.get_input_port())
-    builder.Connect(motion.GetOutputPort("plan"), station.get_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.AdvanceTo(1.0)  # one stage per period
@@ -138,7 +136,8 @@ def test_robot_stages_plan_as_the_planner_and_build_one_block():
     assert motion.GetOutputPort("plan").Eval(motion.GetMyContextFromRoot(context)) is None
     simulator.AdvanceTo(3.0)
     plan = motion.GetOutputPort("plan").Eval(motion.GetMyContextFromRoot(context))
-    execution = station.GetOutputPort("execution").Eval(station.GetMyContextFromRoot(context))
+    # The execution Diagram, built from the plan: the station driven by the PlanFollower.
+    execution, _station = simulate_plan(plan, scenario, lib, progress=False)
     assert execution.success and execution.final_stability == 1.0 and not execution.collisions
 
     reference = Planner(scenario, lib, seed=0).plan(structure)

@@ -1,8 +1,14 @@
-"""The whole pipeline as one Drake Diagram, and its run by a Simulator.
+"""The pipeline as two Drake Diagrams run back to back: the design Diagram, from the sketch to the planned
+robot motions, and the execution Diagram built from its result, the FR3 station driven by the plan.
 
-    pipeline = build_pipeline("my_sketch.png")            # the Diagram of LeafSystems
-    result = pipeline.run()                               # Simulator: sketch -> built structure
+    pipeline = build_pipeline("my_sketch.png")            # the design Diagram of LeafSystems
+    result = pipeline.run()                               # its Simulator, then the execution Diagram's
     result.write("out/my_sketch")                         # what `stackitup build` and `execute` write
+
+The station's MultibodyPlant holds one body per block, which is known only once the design Diagram has run:
+so the execution Diagram (robot.execute.BuildRun: the station with its named ports and the PlanFollower) is
+built from the plan and simulated in a Simulator of its own, after the design Diagram's, not inside one of
+its events.
 
 Systems (named as in the diagram) and their ports::
 
@@ -14,9 +20,8 @@ Systems (named as in the diagram) and their ports::
     structure_finisher     sketch_path, sketch, graph0, run  -> build, structure                 (state)
     assembly_planner       structure                         -> assembly, order                  (state)
     motion_planner         assembly                          -> plan, timeline                   (state)
-    fr3_station            plan                              -> execution, success               (state)
 
-Exported outputs: iterations, build, order, plan, execution (the last three with the robot only).
+Exported outputs: iterations, build, order, plan (the last two with the robot only).
 
 Time is pipeline time: the hidden-support update runs every STAGE_PERIOD (1 s, at t = 0.5, 1.5, ...) -
 one forward-backward iteration per second, so ``AdvanceTo(k)`` has made k iterations - and each later stage
@@ -112,7 +117,9 @@ class Pipeline:
     options: PipelineOptions
     scenario: object | None = None  # robot.scenario.Scenario
     meshcat: Meshcat | None = None
-    last_stage: str = "fr3_station"
+    last_stage: str = "motion_planner"
+    library: BlockLibrary | None = None
+    say: Callable[[str], None] = field(default=lambda _msg: None, repr=False)
     _done: Callable | None = field(default=None, repr=False)
 
     def port(self, name: str):
@@ -132,7 +139,8 @@ class Pipeline:
         return simulator
 
     def run(self, simulator: Simulator | None = None) -> PipelineResult:
-        """Run the Simulator from the sketch to the built structure (or to the structure without robot)."""
+        """Run the design Diagram's Simulator from the sketch to the structure and, with the robot, its plan;
+        then build the execution Diagram from the plan and simulate the FR3 building the structure."""
         start = time.perf_counter()
         simulator = simulator or self.create_simulator()
         if self.meshcat is not None:
@@ -144,10 +152,19 @@ class Pipeline:
             raise StackitupError(f"the pipeline did not finish within {MAX_PIPELINE_TIME:.0f} s of pipeline time")
         result = PipelineResult(build, meshcat=self.meshcat, scenario=self.scenario, pipeline_time=context.get_time())
         if self.options.robot:
-            result.execution = self.port("execution").Eval(context)
+            from stackitup_drake.robot.execute import simulate_plan
+
             result.plan = self.port("plan").Eval(context)
             result.timeline = self.systems["motion_planner"].result(
                 self.systems["motion_planner"].GetMyContextFromRoot(context))[1]
+            plan = result.plan
+            self.say(f"simulating the FR3 building {len(plan.blocks)} blocks ({result.timeline.duration:.1f} s of "
+                     "robot time) in the execution Diagram ...")
+            result.execution, _station = simulate_plan(plan, self.scenario, self.library, meshcat=self.meshcat,
+                                                       progress=False)
+            ex = result.execution
+            self.say(f"{'built' if ex.success else 'FAILED to build'} in {ex.wall_time_s:.1f} s "
+                     f"({ex.sim_time_s / max(ex.wall_time_s, 1e-9):.2f}x real time)")
         result.seconds = time.perf_counter() - start
         return result
 
@@ -161,7 +178,8 @@ def build_pipeline(
     meshcat: Meshcat | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> Pipeline:
-    """The Diagram from ``sketch`` (default: the shipped example) to the FR3 building its structure."""
+    """The design Diagram from ``sketch`` (default: the shipped example) to its structure and, with the robot,
+    the planned motions; :meth:`Pipeline.run` then simulates the FR3 building it."""
     from stackitup_drake.api import example_sketch_path
 
     options = options or PipelineOptions()
@@ -202,24 +220,21 @@ def build_pipeline(
     scenario = None
     if options.robot:
         from stackitup_drake.robot.scenario import load_scenario
-        from stackitup_drake.systems.robot import AssemblyPlanner, FR3Station, MotionPlanner
+        from stackitup_drake.systems.robot import AssemblyPlanner, MotionPlanner
 
         scenario = load_scenario(options.scenario)
         assembly = add("assembly_planner", AssemblyPlanner(scenario, library, options.robot_seed))
         motion = add("motion_planner", MotionPlanner(scenario, library, options.robot_seed, progress=say))
-        station = add("fr3_station", FR3Station(scenario, library, meshcat, progress=say))
         connect(finisher.GetOutputPort("structure"), assembly.GetInputPort("structure"))
         connect(assembly.GetOutputPort("assembly"), motion.GetInputPort("assembly"))
-        connect(motion.GetOutputPort("plan"), station.GetInputPort("plan"))
         builder.ExportOutput(assembly.GetOutputPort("order"), "order")
         builder.ExportOutput(motion.GetOutputPort("plan"), "plan")
-        builder.ExportOutput(station.GetOutputPort("execution"), "execution")
-        systems.update({s.get_name(): s for s in (assembly, motion, station)})
+        systems.update({s.get_name(): s for s in (assembly, motion)})
 
     diagram = builder.Build()
     diagram.set_name("stackitup_pipeline" if options.robot else "stackitup_design")
     return Pipeline(diagram, systems, options, scenario, meshcat,
-                    "fr3_station" if options.robot else "structure_finisher")
+                    "motion_planner" if options.robot else "structure_finisher", library, say)
 
 
 

@@ -1,28 +1,21 @@
-"""The robot half of the pipeline as Drake LeafSystems: the finished structure -> assembly order and grasps
--> IK key poses and optimised joint trajectories -> the FR3 station building it.
+"""The robot half of the design Diagram as Drake LeafSystems: the finished structure -> assembly order and
+grasps -> IK key poses and optimised joint trajectories (the plan the execution Diagram then follows).
 
 Each stage latches its result into abstract state the first period its input is there (see design.py).
 They call the same functions, in the same order and with the same random stream, as
-:meth:`stackitup_drake.robot.planner.Planner.plan` and :func:`stackitup_drake.robot.execute.simulate_plan`,
-so the Diagram builds a structure exactly as `stackitup execute` does.
-
-The station's MultibodyPlant holds one body per block of the structure, which the pipeline knows only once
-the grounding loop is over; so :class:`FR3Station` builds the execution Diagram
-(:class:`stackitup_drake.robot.execute.BuildRun`: the station with its named ports, driven by a
-PlanFollower) when the plan arrives, and runs it in its own Simulator within one event, like
-:class:`StabilityEvaluator` runs the blocks' plant.
+:meth:`stackitup_drake.robot.planner.Planner.plan`, so the plan is the one `stackitup execute` makes. The FR3
+station is not a stage: its MultibodyPlant holds one body per block, known only once this Diagram has run,
+so the execution Diagram is built from the plan and simulated after it (systems/builder.py).
 """
 
 from __future__ import annotations
 
 
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Meshcat
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.errors import StackitupError
-from stackitup_drake.robot.execute import ExecutionResult, simulate_plan
 from stackitup_drake.robot.order import BuildabilityError
 from stackitup_drake.robot.planner import Assembly, Plan, Planner
 from stackitup_drake.robot.scenario import Scenario
@@ -103,26 +96,3 @@ class MotionPlanner(_Latch):
 
         plan = Planner(self._scenario, self._library, seed=self._seed).plan_motions(assembly, on_block)
         return plan, build_timeline(plan, self._scenario.hand_controller)
-
-
-class FR3Station(_Latch):
-    """plan (Plan) -> execution (ExecutionResult: success, per-block errors, final stability, robot-block
-    contacts): the simulated FR3 and hand building the structure from the supply area, judged as
-    `stackitup execute` judges it. With ``meshcat`` the build is recorded there."""
-
-    def __init__(self, scenario: Scenario, library: BlockLibrary | None, meshcat: Meshcat | None = None,
-                 progress=None):
-        super().__init__("plan")
-        self._scenario, self._library, self._meshcat = scenario, library, meshcat
-        self._say = progress or (lambda _msg: None)
-        self._output("execution")
-        self._output("success", lambda r: r.success)
-
-    def compute(self, plan: Plan) -> ExecutionResult:
-        duration = build_timeline(plan, self._scenario.hand_controller).duration
-        self._say(f"simulating the FR3 building {len(plan.blocks)} blocks ({duration:.1f} s of robot time) ...")
-        result, _station = simulate_plan(plan, self._scenario, self._library, meshcat=self._meshcat,
-                                         progress=False)
-        self._say(f"{'built' if result.success else 'FAILED to build'} in {result.wall_time_s:.1f} s "
-                  f"({result.sim_time_s / max(result.wall_time_s, 1e-9):.2f}x real time)")
-        return result
