@@ -30,7 +30,8 @@ def test_sources_are_deterministic():
     for port in ("fr3.desired_state", "fr3.desired_acceleration", "hand.desired_state", "fr3.state_estimated",
                  "hand.state_measured", "body_poses", "contact_results"):
         assert port in first["fr3_station"] and port in first["fr3_execution"], port
-    assert "name=plan_follower" in first["fr3_execution"] and "name=fr3_build_station" in first["fr3_execution"]
+    for name in ("plan_follower", "fr3_build_station", "build_supervisor"):
+        assert f"name={name}" in first["fr3_execution"], name
 
 
 @pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz is not installed")

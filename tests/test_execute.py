@@ -10,10 +10,11 @@ from pydrake.math import RigidTransform
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.cli import main
 from stackitup_drake.robot import fr3_model as fr3
-from stackitup_drake.robot.execute import BuildRun, ContactMonitor, in_play
+from stackitup_drake.robot.execute import BuildRun, in_play
 from stackitup_drake.robot.planner import Planner
 from stackitup_drake.robot.scenario import load_scenario
 from stackitup_drake.robot.station import IdleBlocks
+from stackitup_drake.robot.supervisor import BuildSupervisor
 from stackitup_drake.robot.timeline import Phase
 
 LIB = BlockLibrary.default()
@@ -35,6 +36,11 @@ def test_execute_one_block(tmp_path, capsys):
     (b,) = result["blocks"]
     assert b["id"] == 0 and b["position_error_m"] < 0.005 and b["angle_error_deg"] < 3.0
     assert result["sim_time_s"] > 5.0 and result["n_collisions"] == 0
+    # The supervisor saw the fingers close on the block, then the block left on its goal.
+    assert [e["event"] for e in result["events"]] == ["grasped", "placed"]
+    grasped, placed = result["events"]
+    assert grasped["block"] == placed["block"] == 0 and grasped["time"] < placed["time"]
+    assert abs(grasped["finger_mm"] - grasped["half_width_mm"]) < 2.0 and placed["position_error_mm"] < 5.0
 
     plan = json.loads((tmp_path / "plan.json").read_text())
     (entry,) = plan["blocks"]
@@ -63,7 +69,7 @@ def test_missing_structure_is_a_clear_error(tmp_path, capsys):
     assert "structure.json" in capsys.readouterr().err
 
 
-def test_contact_monitor_catches_the_arm_and_the_carried_block():
+def test_supervisor_catches_the_arm_and_the_carried_block():
     def block(i, kind, x, z):
         size = LIB[kind].size
         return Block(i, kind, size, [x, 0.0, z + size[2] / 2])
@@ -73,7 +79,7 @@ def test_contact_monitor_catches_the_arm_and_the_carried_block():
     plan = Planner(scenario, LIB, seed=0).plan(bridge)
     run = BuildRun(plan, scenario, LIB)
     station, simulator, root = run.station, run.simulator, run.root
-    monitor = ContactMonitor(station, plan)
+    supervisor = run.supervisor
     plant = station.plant
     context = plant.GetMyMutableContextFromRoot(root)
     plant.SetPositions(context, station.arm, fr3.Q_READY)
@@ -84,9 +90,8 @@ def test_contact_monitor_catches_the_arm_and_the_carried_block():
     def found(phase):
         # The plant's contact results are those of its last step (sampled output ports): take one.
         simulator.AdvanceTo(root.get_time() + plant.time_step())
-        monitor.collisions.clear()
-        monitor.check(root, phase)
-        return {(c.body, c.block_id) for c in monitor.collisions}
+        results = station.diagram.GetOutputPort("contact_results").Eval(station.diagram.GetMyContextFromRoot(root))
+        return {(c.body, c.block_id) for c in supervisor.unwanted_contacts(results, phase, root.get_time())}
 
     # Column 0 in the hand: a collision unless column 0 is the block being handled.
     tcp = plant.CalcRelativeTransform(context, plant.world_frame(), plant.GetFrameByName(fr3.TCP_FRAME)).translation()
@@ -118,7 +123,7 @@ def test_contact_monitor_catches_the_arm_and_the_carried_block():
     columns_pressed()
     assert found(Phase("descent", 0, 0.0, 1.0)) == {("carried block 0", 1)}
     next(bp for bp in plan.blocks if bp.id == 0).slot_walls = (1,)
-    monitor = ContactMonitor(station, plan)
+    supervisor = BuildSupervisor(station, plan, run.timeline)
     columns_pressed()
     assert found(Phase("descent", 0, 0.0, 1.0)) == set()
 

@@ -1,7 +1,7 @@
 """``stackitup execute DIR``: plan, then simulate the FR3 building DIR/structure.json, and judge the result.
 
 Success: every block within 5 mm and 3 degrees of its goal, the finished structure standing (no block
-moves while it stands alone for timeline.SETTLE_TIME), and no collision (ContactMonitor): no contact
+moves while it stands alone for timeline.SETTLE_TIME), and no collision (BuildSupervisor): no contact
 between the robot and any block other than the one it is handling, nor between the carried block and
 any other before it is set down. Writes DIR/execution.json, the exported plan (plan.json,
 plan_trajectory.csv) and a self-contained Meshcat replay (replay.html).
@@ -27,26 +27,18 @@ from stackitup_drake.robot.order import BuildabilityError
 from stackitup_drake.robot.planner import Plan, Planner
 from stackitup_drake.robot.scenario import Scenario, load_scenario
 from stackitup_drake.robot.station import IdleBlocks, PlanFollower, Station, build_station, execution_diagram
+from stackitup_drake.robot.supervisor import (  # noqa: F401  (the tolerances: execute's success criterion)
+    ANGLE_TOL_DEG,
+    POSITION_TOL,
+    BuildSupervisor,
+    Collision,
+    Event,
+    SupervisorReport,
+)
 from stackitup_drake.robot.timeline import Phase, build_timeline
 from stackitup_drake.stability.sim import DEFAULT_SETTINGS
 
-POSITION_TOL = 0.005  # m
-ANGLE_TOL_DEG = 3.0
-_MONITOR_DT = 0.01  # s between contact checks
-
-
-# Phases in which the handled block is in the hand and should touch nothing (in descent: but its supports,
-# and the walls of a slot it goes into).
-_CARRYING = ("lift", "transport", "descent")
 _SETTING_DOWN = ("descent", "release", "retreat")  # phases that load the blocks under the handled one
-
-
-@dataclass
-class Collision:
-    time: float
-    body: str  # a robot link, or "carried block N"
-    block_id: int  # the block it touched
-    phase: str
 
 
 @dataclass
@@ -59,6 +51,7 @@ class ExecutionResult:
     planning_time_s: float
     planning_time_per_block_s: list[float]
     collisions: list[Collision] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)  # the supervisor's: grasps and placements
     plan: Plan | None = None
     warnings: list[str] = field(default_factory=list)  # the optional outputs (the replay) not written
 
@@ -75,63 +68,17 @@ class ExecutionResult:
             "order": self.plan.order if self.plan is not None else [],
             "collisions": [c.__dict__ for c in self.collisions[:20]],
             "n_collisions": len(self.collisions),
+            "events": [e.to_dict() for e in self.events],
         }
-
-
-class ContactMonitor:
-    """Records the contacts a build should not make: a robot body touching a block other than the one being
-    handled, and the carried block touching another block while it is lifted, carried or lowered (but
-    its supports, and the placed blocks it goes in between flush, which it cannot help brushing).
-    Contacts are checked every _MONITOR_DT, point and hydroelastic alike."""
-
-    def __init__(self, station: Station, plan: Plan):
-        self.station = station
-        self.lowered_onto = {bp.id: {*bp.supports, *bp.slot_walls} for bp in plan.blocks}
-        plant = station.plant
-        self.robot = {int(b.index()): b.name() for b in station.robot_bodies}
-        self.block_of = {int(body.index()): bid for bid, body in station.blocks.items()}
-        inspector = station.scene_graph.model_inspector()
-        self.body_of_geometry = {
-            gid: int(plant.GetBodyFromFrameId(inspector.GetFrameId(gid)).index())
-            for gid in inspector.GetAllGeometryIds()
-            if plant.GetBodyFromFrameId(inspector.GetFrameId(gid)) is not None
-        }
-        self.collisions: list[Collision] = []
-
-    def check(self, root_context, phase: Phase) -> None:
-        """Record the contacts at this moment that ``phase`` should not have."""
-        t = round(root_context.get_time(), 3)
-        plant = self.station.plant
-        results = plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(root_context))
-        pairs = [
-            (int(results.point_pair_contact_info(k).bodyA_index()), int(results.point_pair_contact_info(k).bodyB_index()))
-            for k in range(results.num_point_pair_contacts())
-        ]
-        for k in range(results.num_hydroelastic_contacts()):
-            surface = results.hydroelastic_contact_info(k).contact_surface()
-            pairs.append((self.body_of_geometry[surface.id_M()], self.body_of_geometry[surface.id_N()]))
-        held = phase.block_id
-        for a, b in pairs:
-            for mine, other in ((a, b), (b, a)):
-                if other not in self.block_of or self.block_of[other] == held:
-                    continue
-                touched = self.block_of[other]
-                if mine in self.robot:
-                    self.collisions.append(Collision(t, self.robot[mine], touched, phase.name))
-                elif (
-                    self.block_of.get(mine) == held
-                    and phase.name in _CARRYING
-                    and not (phase.name == "descent" and touched in self.lowered_onto[held])
-                ):
-                    self.collisions.append(Collision(t, f"carried block {held}", touched, phase.name))
 
 
 class BuildRun:
-    """One simulated build: the station (built for the plan's blocks, at their supply poses) and the
-    PlanFollower in one execution Diagram and one Simulator. :meth:`advance_to` steps it in _MONITOR_DT
-    chunks: before each it holds still the blocks the current phase does not handle (IdleBlocks), after
-    each it checks the contacts (ContactMonitor). ``prepare`` may change the station before its contexts
-    exist (add a renderer)."""
+    """One simulated build: the station (built for the plan's blocks, at their supply poses), the
+    PlanFollower driving it and the BuildSupervisor watching it, in one execution Diagram and one
+    Simulator. :meth:`advance_to` steps it phase by phase, and at the start of each holds still the blocks
+    the phase does not handle (IdleBlocks: locking a body and filtering collisions change the plant's and
+    the scene graph's context, which no system of the Diagram may do). ``prepare`` may change the station
+    before its contexts exist (add a renderer)."""
 
     def __init__(self, plan: Plan, scenario: Scenario, library: BlockLibrary | None, *,
                  meshcat: Meshcat | None = None, prepare: Callable[[Station], None] | None = None):
@@ -140,10 +87,11 @@ class BuildRun:
         self.station = build_station(scenario, plan.structure, plan.supply, library, meshcat=meshcat)
         if prepare is not None:
             prepare(self.station)
-        self.diagram = execution_diagram(self.station, PlanFollower(self.timeline.arm, self.timeline.finger))
+        self.supervisor = BuildSupervisor(self.station, plan, self.timeline)
+        self.diagram = execution_diagram(self.station, PlanFollower(self.timeline.arm, self.timeline.finger),
+                                         (self.supervisor,))
         self.simulator = Simulator(self.diagram)
         self.root = self.simulator.get_mutable_context()
-        self.monitor = ContactMonitor(self.station, plan)
         self.standing_start: list | None = None  # the block poses when the finished structure is let go
         self._idle = IdleBlocks(self.station)
         self._phase = 0
@@ -160,8 +108,10 @@ class BuildRun:
             if phase.name == "settle" and self.standing_start is None:
                 self.standing_start = self.poses()
             last = self._phase + 1 == len(phases)
-            self.simulator.AdvanceTo(min(now + _MONITOR_DT, t if last else min(t, phase.t1)))
-            self.monitor.check(self.root, phase)
+            self.simulator.AdvanceTo(t if last else min(t, phase.t1))
+
+    def report(self) -> SupervisorReport:
+        return self.supervisor.report(self.supervisor.GetMyContextFromRoot(self.root))
 
     def poses(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """(position, rotation matrix) of every block, in structure order."""
@@ -199,7 +149,7 @@ def simulate_plan(
         meshcat.StopRecording()
         meshcat.PublishRecording()
 
-    final, standing_start, monitor, simulator = run.poses(), run.standing_start, run.monitor, run.simulator
+    final, standing_start, report, simulator = run.poses(), run.standing_start, run.report(), run.simulator
     blocks = []
     within = []
     for k, block in enumerate(structure.blocks):
@@ -214,10 +164,10 @@ def simulate_plan(
         for k in range(len(structure))
     ]
     stability = float(np.mean(stayed))
-    success = all(within) and stability == 1.0 and not monitor.collisions
+    success = all(within) and stability == 1.0 and not report.collisions
     result = ExecutionResult(
         success, stability, blocks, float(simulator.get_context().get_time()), wall, plan.planning_seconds,
-        [b.planning_seconds for b in plan.blocks], monitor.collisions, plan,
+        [b.planning_seconds for b in plan.blocks], report.collisions, report.events, plan,
     )
     return result, run.station
 

@@ -44,7 +44,7 @@ from pydrake.multibody.parsing import Parser, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains, RigidBody
 from pydrake.systems.controllers import InverseDynamics
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import AffineSystem, ConstantVectorSource, MatrixGain, PassThrough, TrajectorySource
 from pydrake.trajectories import Trajectory
 
@@ -242,9 +242,10 @@ class PlanFollower(Diagram):
         self.set_name("plan_follower")
 
 
-def execution_diagram(station: Station, controller: Diagram) -> Diagram:
+def execution_diagram(station: Station, controller: System, watchers: tuple[System, ...] = ()) -> Diagram:
     """The station and a controller in one Diagram, every station input fed by the controller's output
-    of the same name (STATION_INPUTS); the station's outputs stay exported under their names."""
+    of the same name (STATION_INPUTS); each watcher's inputs fed by the station's outputs of their names.
+    The station's outputs and the watchers' stay exported under their names."""
     builder = DiagramBuilder()
     builder.AddSystem(station.diagram)
     builder.AddSystem(controller)
@@ -252,6 +253,13 @@ def execution_diagram(station: Station, controller: Diagram) -> Diagram:
         builder.Connect(controller.GetOutputPort(name), station.diagram.GetInputPort(name))
     for name in STATION_OUTPUTS:
         builder.ExportOutput(station.diagram.GetOutputPort(name), name)
+    for watcher in watchers:
+        builder.AddSystem(watcher)
+        for k in range(watcher.num_input_ports()):
+            port = watcher.get_input_port(k)
+            builder.Connect(station.diagram.GetOutputPort(port.get_name()), port)
+        for k in range(watcher.num_output_ports()):
+            builder.ExportOutput(watcher.get_output_port(k), watcher.get_output_port(k).get_name())
     diagram = builder.Build()
     diagram.set_name("fr3_execution")
     return diagram

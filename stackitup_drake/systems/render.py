@@ -15,6 +15,8 @@ source depends only on the diagram. "Current" means: the committed .dot equals a
 
 from __future__ import annotations
 
+import functools
+
 import hashlib
 import re
 from pathlib import Path
@@ -86,30 +88,33 @@ def stability_scene_dot() -> str:
 
 def station_dot() -> str:
     """The FR3 build station, with its named ports (two blocks shown)."""
-    return _execution(max_depth=1, station_only=True)
-
-
-def execution_dot() -> str:
-    """The execution Diagram: the PlanFollower driving the station through its ports."""
-    return _execution(max_depth=1, station_only=False)
-
-
-def _execution(max_depth: int, station_only: bool) -> str:
-    from pydrake.trajectories import PiecewisePolynomial
-
-    from stackitup_drake.robot import fr3_model as fr3
     from stackitup_drake.robot.scenario import load_scenario
-    from stackitup_drake.robot.station import PlanFollower, build_station, execution_diagram
+    from stackitup_drake.robot.station import build_station
     from stackitup_drake.robot.supply import supply_positions
 
     lib, structure = _example_structure()
     scenario = load_scenario(None)
-    station = build_station(scenario, structure, supply_positions(structure, scenario), lib)
-    if station_only:
-        return station.diagram.GetGraphvizString(max_depth=max_depth)
-    arm = PiecewisePolynomial.ZeroOrderHold([0.0, 1.0], np.tile(np.array(fr3.Q_READY)[:, None], 2))
-    finger = PiecewisePolynomial.ZeroOrderHold([0.0, 1.0], np.full((1, 2), fr3.FINGER_POSITION_UPPER))
-    return execution_diagram(station, PlanFollower(arm, finger)).GetGraphvizString(max_depth=max_depth)
+    return build_station(scenario, structure, supply_positions(structure, scenario), lib).diagram.GetGraphvizString(
+        max_depth=1)
+
+
+def execution_dot() -> str:
+    """The execution Diagram that `execute` runs: the PlanFollower driving the station through its ports,
+    the BuildSupervisor watching it (the plan of the two-block example)."""
+    from stackitup_drake.robot.execute import BuildRun
+    from stackitup_drake.robot.scenario import load_scenario
+
+    lib, _structure = _example_structure()
+    return BuildRun(_example_plan(), load_scenario(None), lib).diagram.GetGraphvizString(max_depth=1)
+
+
+@functools.cache
+def _example_plan():
+    from stackitup_drake.robot.planner import Planner
+    from stackitup_drake.robot.scenario import load_scenario
+
+    lib, structure = _example_structure()
+    return Planner(load_scenario(None), lib, seed=0).plan(structure)
 
 
 DIAGRAMS: dict[str, Callable[[], str]] = {
