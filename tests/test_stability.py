@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -520,7 +521,7 @@ def test_build_scene_for_reuse() -> None:
     structure, _ = CASES["bridge on two pillars"]
     scene = build_scene(structure, LIB)
     assert [b.name() for b in scene.bodies] == ["block0", "block1", "block2"]
-    assert scene.plant.num_bodies() == 5  # the world, the table welded to it and three blocks
+    assert scene.plant.num_bodies() == 4  # the world (with the table) and three blocks
     assert scene.bodies[2].default_mass() == pytest.approx(LIB["long"].mass)
 
 
@@ -531,3 +532,14 @@ def test_unvalidated_interpenetrating_blocks_get_a_verdict_not_a_crash() -> None
     structure = Structure([Block(0, "column", column, [-0.039, -0.009, 0.05]), Block(1, "board", board, [0.0, 0.0, 0.01])])
     result = simulate(structure, LIB, validate=False)
     assert len(result.displacement) == 2
+
+
+def test_a_scene_of_thirty_blocks_simulates() -> None:
+    """A half-space table on any body but the world's crashed Drake's broad phase (a segfault) once the
+    scene held about 15 geometries: the judges' table is on the world body."""
+    size = LIB["cube_s"].size
+    row = Structure([Block(i, "cube_s", size, [0.05 * i - 0.75, 0.0, size[2] / 2]) for i in range(30)])
+    scene = build_scene(row, LIB)
+    assert scene.plant.num_bodies() == 31
+    result = simulate(row, LIB, replace(DEFAULT_SETTINGS, duration=0.05))
+    assert result.stable

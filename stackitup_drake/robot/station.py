@@ -48,7 +48,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import AffineSystem, ConstantVectorSource, MatrixGain, PassThrough, TrajectorySource
 from pydrake.trajectories import Trajectory
 
-from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.robot import fr3_model as fr3
 from stackitup_drake.robot.scenario import Scenario
 from stackitup_drake.stability.geometry import block_masses
@@ -164,7 +164,8 @@ def build_station(
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     # The table and blocks first: sim.add_blocks adds bodies to the default model instance, which the
     # plant allows only while no other model instance exists.
-    table = add_table(plant, settings)
+    supply = Structure([Block(b.id, b.type, b.size, p) for b, p in zip(structure.blocks, start_positions)])
+    table = add_table(plant, settings, covering=supply, lockable=True)
     bodies = add_blocks(plant, structure, block_masses(structure, library, settings.density), settings, library)
     for body, position in zip(bodies, start_positions):
         plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(position))

@@ -195,27 +195,38 @@ def _material(settings: SimSettings) -> ProximityProperties:
 
 
 def add_table(
-    plant: MultibodyPlant, settings: SimSettings = DEFAULT_SETTINGS, covering: Structure | None = None
+    plant: MultibodyPlant,
+    settings: SimSettings = DEFAULT_SETTINGS,
+    covering: Structure | None = None,
+    *,
+    lockable: bool = False,
 ) -> RigidBody:
-    """Weld a rigid-hydroelastic table to the world with its top face at z = 0, and return its body. In
-    contact it is a half-space: a box's top face gives the same contact patch but costs more (with a box,
-    the strict check of 2-10 block structures took 1.2-1.5x as long, and the build station with eight
-    blocks in its supply area 1.8x), and a half-space has no edge for a far or toppled block to fall past.
-    It is drawn as a TABLE_SIZE slab centred on the origin, grown to reach TABLE_MARGIN beyond every block
-    of ``covering``. A body welded to the world, not the world itself, carries it: Drake 1.51 crashes
-    when a locked body (the build station's idle blocks) shares a plant with contact on the world body."""
+    """A rigid-hydroelastic table with its top face at z = 0, drawn as a TABLE_SIZE slab centred on the
+    origin, grown to reach TABLE_MARGIN beyond every block of ``covering``; returns the body that carries
+    it. For the judges it is a half-space on the world body: a box's top face gives the same contact
+    patch but costs more (with a box the strict check of 2-10 block structures took 1.2-1.5x as long), and
+    a half-space has no edge for a far or toppled block to fall past. ``lockable`` (the build station,
+    whose idle blocks are locked) makes it a box on a body welded to the world instead: Drake 1.51.1
+    crashes when a locked body shares a plant with contact on the world body's geometry, and a half-space
+    on any other body crashes its broad phase once the scene holds about 15 geometries."""
     size, centre = np.array(TABLE_SIZE), np.zeros(2)
     if covering is not None and covering.blocks:
         lo, hi = covering.lo_hi()
         low = np.minimum(lo[:, :2].min(axis=0) - TABLE_MARGIN, -size[:2] / 2)
         high = np.maximum(hi[:, :2].max(axis=0) + TABLE_MARGIN, size[:2] / 2)
         size[:2], centre = high - low, (low + high) / 2
-    table = plant.AddRigidBody("table", SpatialInertia.SolidBoxWithMass(1.0, *size))  # welded: no dynamics
-    plant.WeldFrames(plant.world_frame(), table.body_frame())
+    X_WT = RigidTransform([centre[0], centre[1], -size[2] / 2])
     props = _material(settings)
+    if lockable:
+        table = plant.AddRigidBody("table", SpatialInertia.SolidBoxWithMass(1.0, *size))  # welded: no dynamics
+        plant.WeldFrames(plant.world_frame(), table.body_frame(), X_WT)
+        AddRigidHydroelasticProperties(float(max(size)), props)
+        plant.RegisterCollisionGeometry(table, RigidTransform(), Box(*size), "table", props)
+        plant.RegisterVisualGeometry(table, RigidTransform(), Box(*size), "table", [0.8, 0.7, 0.55, 1.0])
+        return table
+    table = plant.world_body()
     AddRigidHydroelasticProperties(props)
     plant.RegisterCollisionGeometry(table, RigidTransform(), HalfSpace(), "table", props)
-    X_WT = RigidTransform([centre[0], centre[1], -size[2] / 2])
     plant.RegisterVisualGeometry(table, X_WT, Box(*size), "table", [0.8, 0.7, 0.55, 1.0])
     return table
 
