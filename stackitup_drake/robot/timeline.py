@@ -1,5 +1,5 @@
 """The plan laid out in time: one arm joint trajectory and one finger command for the whole build, and
-the phases (which block, which motion) that the execution monitor and the export need.
+the phases (which block, which motion) that the build supervisor, the idle-block holding and the export need.
 
 Per block: transit -> open (to the block's opening, above it) -> approach -> close -> lift -> transport
 -> descent [-> slide] -> release -> retreat; then home and settle. The fingers move at the scenario's
