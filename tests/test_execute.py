@@ -170,3 +170,20 @@ def test_only_the_handled_block_is_in_play_until_it_is_set_down():
     assert in_play(plan, Phase("transport", 2, 0.0, 1.0)) == {2}
     assert in_play(plan, Phase("descent", 2, 0.0, 1.0)) == {0, 1, 2}
     assert in_play(plan, Phase("settle", None, 0.0, 1.0)) is None
+
+
+def test_supervisor_reports_a_missed_grasp_and_a_block_off_its_goal():
+    """The block is not where the plan picks it up: the fingers close on nothing, and the block is
+    reported off its goal when the arm retreats."""
+    size = LIB["cube_l"].size
+    structure = Structure([Block(0, "cube_l", size, [0.05, -0.05, size[2] / 2])])
+    scenario = load_scenario()
+    plan = Planner(scenario, LIB, seed=0).plan(structure)
+    run = BuildRun(plan, scenario, LIB)
+    context = run.station.plant.GetMyMutableContextFromRoot(run.root)
+    run.station.plant.SetFreeBodyPose(context, run.station.blocks[0], RigidTransform([0.0, -0.6, size[2] / 2]))
+    run.advance_to(run.timeline.duration)
+    events = run.report().events
+    assert [e.kind for e in events] == ["missed_grasp", "off_goal"], events
+    assert events[0].detail["finger_mm"] < events[0].detail["half_width_mm"] - 2.0
+    assert events[1].detail["position_error_mm"] > 500
