@@ -454,8 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
         "judge, hidden-support update, assembly planner, IK and trajectory optimisation; see diagrams/"
         "pipeline.svg) and run it with a Simulator from the sketch to the planned build; then build the "
         "execution Diagram from the plan (the FR3 station driven through its ports; diagrams/fr3_execution.svg) "
-        "and run it with another. Writes what `build` and `execute` write. Exit status 1 when the simulated robot build fails. --seed seeds the grounding, "
-        "--robot-seed the IK random restarts.",
+        "and run it with another. Writes what `build` and `execute` write. Exit status 1 when the simulated "
+        "robot build fails. --seed seeds the grounding, --robot-seed the IK random restarts.",
     )
     p.add_argument("sketch", nargs="?", type=Path, help="raster or vector sketch (default: the shipped example)")
     _add_out(p, "simulate")

@@ -27,13 +27,15 @@ from stackitup_drake.robot.order import BuildabilityError
 from stackitup_drake.robot.planner import Plan, Planner
 from stackitup_drake.robot.scenario import Scenario, load_scenario
 from stackitup_drake.robot.station import IdleBlocks, PlanFollower, Station, build_station, execution_diagram
-from stackitup_drake.robot.supervisor import (  # noqa: F401  (the tolerances: execute's success criterion)
+from stackitup_drake.robot.supervisor import (
     ANGLE_TOL_DEG,
     POSITION_TOL,
     BuildSupervisor,
     Collision,
     Event,
     SupervisorReport,
+    goal_error,
+    rotation_angle,
 )
 from stackitup_drake.robot.timeline import Phase, build_timeline
 from stackitup_drake.stability.sim import DEFAULT_SETTINGS
@@ -94,20 +96,17 @@ class BuildRun:
         self.root = self.simulator.get_mutable_context()
         self.standing_start: list | None = None  # the block poses when the finished structure is let go
         self._idle = IdleBlocks(self.station)
-        self._phase = 0
         self.simulator.Initialize()
 
     def advance_to(self, t: float) -> None:
         phases = self.timeline.phases
         while self.root.get_time() < t:
-            now = self.root.get_time()
-            while self._phase + 1 < len(phases) and phases[self._phase].t1 <= now:
-                self._phase += 1
-            phase = phases[self._phase]
+            index = self.supervisor.phase_index(self.root.get_time())
+            phase = phases[index]
             self._idle.hold(self.root, in_play(self.plan, phase))
             if phase.name == "settle" and self.standing_start is None:
                 self.standing_start = self.poses()
-            last = self._phase + 1 == len(phases)
+            last = index + 1 == len(phases)
             self.simulator.AdvanceTo(t if last else min(t, phase.t1))
 
     def report(self) -> SupervisorReport:
@@ -154,13 +153,12 @@ def simulate_plan(
     within = []
     for k, block in enumerate(structure.blocks):
         p, R = final[k]
-        error = float(np.linalg.norm(p - plan.goals[k]))
-        angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+        error, angle = goal_error(p, R, plan.goals[k])
         blocks.append({"id": block.id, "position_error_m": round(error, 5), "angle_error_deg": round(angle, 3)})
         within.append(error <= POSITION_TOL and angle <= ANGLE_TOL_DEG)
     stayed = [
         np.linalg.norm(final[k][0] - standing_start[k][0]) < DEFAULT_SETTINGS.move_tol
-        and _angle(final[k][1], standing_start[k][1]) < DEFAULT_SETTINGS.turn_tol
+        and rotation_angle(final[k][1], standing_start[k][1]) < DEFAULT_SETTINGS.turn_tol
         for k in range(len(structure))
     ]
     stability = float(np.mean(stayed))
@@ -182,10 +180,6 @@ def in_play(plan: Plan, phase: Phase) -> set[int] | None:
         return {phase.block_id}
     bp = next(b for b in plan.blocks if b.id == phase.block_id)
     return {phase.block_id, *bp.supports, *bp.slot_walls}
-
-
-def _angle(R1: np.ndarray, R2: np.ndarray) -> float:
-    return float(np.arccos(np.clip((np.trace(R1.T @ R2) - 1) / 2, -1.0, 1.0)))
 
 
 def execute_dir(

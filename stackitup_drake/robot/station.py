@@ -17,9 +17,9 @@ station would otherwise spend most of its time on contacts that nothing disturbs
 The two fingers are coupled (a SAP coupler constraint, as the real hand's mimic joint). Control: every
 arm joint and finger is a PD-controlled actuator of the plant (Drake's implicit PD in the
 SAP solver, stable at Franka's stiff joint-impedance gains). The arm adds an inverse-dynamics
-feedforward of the planned motion (gravity, Coriolis, joint damping, M qddot); each finger's force is clamped at the
-scenario's grasp force by its actuator's effort limit, so commanding a closed hand squeezes the block
-with that force.
+feedforward of the planned motion (gravity, Coriolis, joint damping, M qddot); each finger's force is
+clamped at the scenario's grasp force by its actuator's effort limit, so commanding a closed hand squeezes
+the block with that force.
 """
 
 from __future__ import annotations

@@ -37,6 +37,17 @@ GRASP_TOL = 0.002  # m per finger: closed this far past the block's half width, 
 CARRYING = ("lift", "transport", "descent")
 
 
+def rotation_angle(R: np.ndarray, R_ref: np.ndarray | None = None) -> float:
+    """The angle (rad) of the rotation from ``R_ref`` (default: the identity) to ``R``."""
+    relative = R if R_ref is None else R_ref.T @ R
+    return float(np.arccos(np.clip((np.trace(relative) - 1) / 2, -1.0, 1.0)))
+
+
+def goal_error(position: np.ndarray, R: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
+    """A placed block's distance (m) from its goal centre and its turn (degrees) from upright and aligned."""
+    return float(np.linalg.norm(position - goal)), float(np.degrees(rotation_angle(R)))
+
+
 @dataclass
 class Collision:
     time: float
@@ -129,9 +140,7 @@ class BuildSupervisor(LeafSystem):
                           {"finger_mm": round(finger * 1000, 2), "half_width_mm": round(half_width * 1000, 2)})]
         if phase.name == "retreat":
             X = self.get_input_port(1).Eval(context)[self._body_index[phase.block_id]]
-            error = float(np.linalg.norm(X.translation() - self._goal_of[phase.block_id]))
-            R = X.rotation().matrix()
-            angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+            error, angle = goal_error(X.translation(), X.rotation().matrix(), self._goal_of[phase.block_id])
             ok = error <= POSITION_TOL and angle <= ANGLE_TOL_DEG
             return [Event(t, phase.block_id, "placed" if ok else "off_goal",
                           {"position_error_mm": round(error * 1000, 2), "angle_error_deg": round(angle, 3)})]
@@ -139,10 +148,8 @@ class BuildSupervisor(LeafSystem):
 
     def unwanted_contacts(self, results: ContactResults, phase: Phase, t: float) -> list[Collision]:
         """The contacts in ``results`` that ``phase`` should not have."""
-        pairs = [
-            (int(results.point_pair_contact_info(k).bodyA_index()), int(results.point_pair_contact_info(k).bodyB_index()))
-            for k in range(results.num_point_pair_contacts())
-        ]
+        points = [results.point_pair_contact_info(k) for k in range(results.num_point_pair_contacts())]
+        pairs = [(int(info.bodyA_index()), int(info.bodyB_index())) for info in points]
         for k in range(results.num_hydroelastic_contacts()):
             surface = results.hydroelastic_contact_info(k).contact_surface()
             pairs.append((self._body_of_geometry[surface.id_M()], self._body_of_geometry[surface.id_N()]))
