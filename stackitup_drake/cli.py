@@ -268,6 +268,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from stackitup_drake.app import serve
+    from stackitup_drake.blocks import BlockLibrary
+
+    if args.port < 0 or args.port > 65535:
+        raise StackitupError(f"--port must be 0-65535, not {args.port}")
+    serve(BlockLibrary.resolve(args.library), host=args.host, port=args.port, work_dir=args.work_dir,
+          threads=args.threads)
+    return 0
+
+
 def _cmd_diagrams(args: argparse.Namespace) -> int:
     from stackitup_drake.systems.render import main as render_main
 
@@ -465,6 +476,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser(
+        "serve", parents=[c["library"], c["threads"]],
+        help="the sketch pad: draw boxes in the browser, build, see the stable 3D answer (needs the app extra)",
+        description="Start the sketch pad, a local web app (pip install 'stackitup-drake[app]'): draw boxes of "
+        "the library's types or freehand strokes, or upload a photo or scan, correct what was read, press Build "
+        "and see the front view beside the sketch, the Meshcat replay with hidden blocks see-through, the "
+        "verdict and the relation graph; Execute runs the simulated FR3. Listens on 127.0.0.1 only unless "
+        "--host names another address.",
+    )
+    p.add_argument("--port", type=int, default=8765, help="port (default 8765; 0: any free port)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default 127.0.0.1, this machine only; e.g. 0.0.0.0 for every "
+                   "network: anyone who reaches it can use the pad)")
+    p.add_argument("--work-dir", type=Path, help="where uploads and builds are kept (default: a new temporary folder)")
+    p.set_defaults(func=_cmd_serve)
+
+    p = sub.add_parser(
         "diagrams",
         help="render every Drake diagram to SVG (DIR/*.svg), or --check that they are current",
         description="Render the pipeline, design, stability-scene, FR3-station and execution Diagrams with "
@@ -494,6 +521,8 @@ def _output_folder(args: argparse.Namespace) -> tuple[str, Path] | None:
     """The folder this command will write into and the argument that names it, or None."""
     if args.command == "execute":
         return "DIR", args.dir
+    if args.command == "serve":
+        return None if args.work_dir is None else ("--work-dir", args.work_dir)
     if getattr(args, "out", None) is None or getattr(args, "check", False):  # `diagrams --check` writes nothing
         return None
     return "--out", args.out
@@ -542,6 +571,7 @@ def _run(args: argparse.Namespace) -> int:
         if threads < 1:
             print(f"stackitup {args.command}: error: --threads must be at least 1, not {threads}", file=sys.stderr)
             return EXIT_USER_ERROR
+    if threads is not None and args.command != "serve":  # the sketch pad's worker process sets its own
         import torch
 
         torch.set_num_threads(min(threads, os.cpu_count() or 1))

@@ -130,16 +130,23 @@ def simulate_plan(
     *,
     meshcat: Meshcat | None = None,
     progress: bool = True,
+    say: Callable[[str], None] | None = None,
 ) -> tuple[ExecutionResult, Station]:
+    """Simulate ``plan`` in the build station; ``progress`` shows a bar on stderr, ``say`` (instead) gets a
+    line as each phase starts."""
     structure = plan.structure
     if meshcat is not None:
         meshcat.StartRecording(set_visualizations_while_recording=False)
     run = BuildRun(plan, scenario, library, meshcat=meshcat)
     timeline = run.timeline
     start = time.perf_counter()
-    with tqdm(total=round(timeline.duration, 1), unit="sim s", desc="simulating", disable=not progress,
+    with tqdm(total=round(timeline.duration, 1), unit="sim s", desc="simulating",
+              disable=not progress or say is not None,
               bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]") as bar:
         for phase in timeline.phases:
+            if say is not None:
+                what = f"block {phase.block_id}: {phase.name}" if phase.block_id is not None else phase.name
+                say(f"robot {phase.t0:.1f} / {timeline.duration:.1f} sim s: {what}")
             run.advance_to(phase.t1)
             bar.set_postfix_str(f"block {phase.block_id} {phase.name}" if phase.block_id is not None else phase.name)
             bar.update(round(phase.t1, 1) - bar.n)
@@ -170,6 +177,20 @@ def simulate_plan(
     return result, run.station
 
 
+class _PlannedBlocks:
+    """Planner.plan's progress counter where progress goes to ``say`` as lines instead of a bar."""
+
+    def __init__(self, total: int, say: Callable[[str], None]):
+        self.n, self.total, self.say = 0, total, say
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        self.say(f"planned {self.n} of {self.total} blocks")
+
+    def close(self) -> None:
+        pass
+
+
 def in_play(plan: Plan, phase: Phase) -> set[int] | None:
     """The blocks that may move in ``phase``: the block it handles, and from its descent on the placed
     blocks it is set down on or lowered in between; None (every block) outside a block's cycle, as in the
@@ -190,10 +211,12 @@ def execute_dir(
     html: bool = True,
     progress: bool = True,
     seed: int = 0,
+    say: Callable[[str], None] | None = None,
 ) -> ExecutionResult:
     """Plan and simulate the build of DIR/structure.json; write the outputs into DIR atomically. An
     unbuildable structure raises StackitupError with the reason and the blocks concerned. The library
-    defaults to the one structure.json names (as `stackitup build` writes it), else the shipped one."""
+    defaults to the one structure.json names (as `stackitup build` writes it), else the shipped one.
+    ``progress`` shows bars on stderr; ``say``, where given, gets progress lines instead."""
     directory = Path(directory)
     path = directory / "structure.json"
     if not path.is_file():
@@ -205,13 +228,16 @@ def execute_dir(
     structure = Structure.load(path, library)
     scenario = load_scenario(scenario_path)
     planner = Planner(scenario, library, seed=seed)
-    with tqdm(total=len(structure), unit="block", desc="planning", disable=not progress) as bar:
-        try:
-            plan = planner.plan(structure, progress=bar)
-        except BuildabilityError as exc:
-            raise StackitupError(str(exc)) from None
+    bar = (_PlannedBlocks(len(structure), say) if say is not None
+           else tqdm(total=len(structure), unit="block", desc="planning", disable=not progress))
+    try:
+        plan = planner.plan(structure, progress=bar)
+    except BuildabilityError as exc:
+        raise StackitupError(str(exc)) from None
+    finally:
+        bar.close()
     meshcat = Meshcat() if html else None
-    result, _ = simulate_plan(plan, scenario, library, meshcat=meshcat, progress=progress)
+    result, _ = simulate_plan(plan, scenario, library, meshcat=meshcat, progress=progress, say=say)
     timeline = build_timeline(plan, scenario.hand_controller)
     with staged_output(directory) as stage:
         write_json_atomic(stage / "execution.json", result.to_dict())

@@ -231,6 +231,9 @@ def add_table(
     return table
 
 
+HIDDEN_ALPHA = 0.45
+
+
 def add_blocks(
     plant: MultibodyPlant,
     structure: Structure,
@@ -240,7 +243,8 @@ def add_blocks(
     prefix: str = "block",
 ) -> list[RigidBody]:
     """Add each block as a free compliant-hydroelastic box body named ``{prefix}{id}``, by default posed at
-    ``rest_positions(structure)``; colours from the library where the type is known."""
+    ``rest_positions(structure)``; colours from the library where the type is known, hidden blocks
+    see-through."""
     bodies = []
     lo, hi = structure.lo_hi()
     clearance = settings.side_clearance + side_overlaps(lo, hi) / 2
@@ -254,7 +258,8 @@ def add_blocks(
         collision = Box(*(block.size - [2 * inset, 2 * inset, 0.0]))
         plant.RegisterCollisionGeometry(body, RigidTransform(), collision, "collision", props)
         rgb = np.array(library[block.type].rgb) / 255 if library is not None and block.type in library else _GREY
-        plant.RegisterVisualGeometry(body, RigidTransform(), Box(*block.size), "visual", [*rgb, 1.0])
+        alpha = HIDDEN_ALPHA if block.hidden else 1.0  # hidden supports see-through, as in view3d.png
+        plant.RegisterVisualGeometry(body, RigidTransform(), Box(*block.size), "visual", [*rgb, alpha])
         plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(position))
         bodies.append(body)
     return bodies

@@ -14,6 +14,20 @@ from pathlib import Path
 from stackitup_drake.blocks import BlockLibrary, Structure
 
 
+def look_at_structure(meshcat, structure: Structure) -> None:
+    """Point Meshcat's camera at the structure from the front, a little from the right and above, at a
+    distance that shows all of it (the default camera, metres away, shows centimetre blocks as a dot)."""
+    import numpy as np
+
+    if not structure.blocks:
+        return
+    lo, hi = structure.lo_hi()
+    lo, hi = lo.min(axis=0), hi.max(axis=0)
+    target = (lo + hi) / 2
+    reach = max(float(np.max(hi - lo)), 0.05)
+    meshcat.SetCameraPose(target + reach * np.array([0.9, -1.9, 0.9]), target)
+
+
 def replay_html(structure: Structure, library: BlockLibrary | None, sim, path: str | Path) -> None:
     """Write a self-contained Meshcat replay of ``sim`` (a stability.sim.SimResult of ``structure``) to
     ``path``."""
@@ -27,6 +41,7 @@ def replay_html(structure: Structure, library: BlockLibrary | None, sim, path: s
         return
     meshcat = Meshcat()
     scene = build_scene(structure, library, sim.settings, meshcat)
+    look_at_structure(meshcat, structure)
     context = scene.diagram.CreateDefaultContext()
     plant_context = scene.plant.GetMyMutableContextFromRoot(context)
     meshcat.StartRecording(frames_per_second=1.0 / sim.settings.check_interval,
