@@ -43,8 +43,9 @@ def build_job(payload: dict[str, Any], folder: Path, say: Callable[[str], None],
     write_json_atomic(source, payload["sketch"])
     seed = payload["seed"]
     say(f"building {len(payload['sketch']['boxes'])} boxes with seed {seed}")
-    result = api.Session(library, models=models).build(source, seed=seed,
-                                                      hidden_supports=payload["hidden_supports"], progress=say)
+    result = api.Session(library, models=models).build(
+        source, seed=seed, hidden_supports=payload["hidden_supports"],
+        progress=lambda line: say(line.replace(str(source), "the pad's sketch")))
     say("writing the pictures and the 3D replay")
     result.write(folder)
     shutil.copy(source, folder / PAD_SKETCH)

@@ -25,7 +25,7 @@ def look_at_structure(meshcat, structure: Structure) -> None:
     lo, hi = lo.min(axis=0), hi.max(axis=0)
     target = (lo + hi) / 2
     reach = max(float(np.max(hi - lo)), 0.05)
-    meshcat.SetCameraPose(target + reach * np.array([0.9, -1.9, 0.9]), target)
+    meshcat.SetCameraPose(target + reach * np.array([0.7, -1.5, 0.7]), target)
 
 
 def replay_html(structure: Structure, library: BlockLibrary | None, sim, path: str | Path) -> None:

@@ -324,9 +324,14 @@ document.addEventListener("keydown", (event) => {
   else if (event.key === "p") setTool("pen");
 });
 
-function setCanvasSize(width, height) {
+const VIEW_W = 960, VIEW_H = 720;  // the canvas is shown scaled to fit this (an uploaded photo may be 4000 px wide)
+
+function setCanvasSize(width, height) {  // width x height canvas pixels: the sketch's own
   canvas.width = width;
   canvas.height = height;
+  const scale = Math.min(VIEW_W / width, VIEW_H / height);
+  canvas.style.width = `${Math.round(width * scale)}px`;
+  canvas.style.height = `${Math.round(height * scale)}px`;
 }
 
 // --- the sketch reader: an uploaded photo or scan, or the pad's own strokes ---------------------------------
@@ -560,6 +565,7 @@ $("cancel").onclick = async () => {
 };
 
 // --- start ------------------------------------------------------------------------------------------------
+setCanvasSize(960, 640);
 setTool("box");
 draw();
 api("/api/library").then(showLibrary).catch((e) => say(e.message, "error"));
