@@ -2,11 +2,13 @@
 
 Two measurements (issue 27):
 
-* **Parity**: every development sketch's manifest boxes, drawn on the pad with its library, against the same
-  boxes given as a vector sketch file to ``stackitup build`` (one warm ``api.Session`` in this process, the
-  same seed and torch thread count): the relation graph, the blocks (type, hidden), the verdict and the
-  robot's order must be the same, and the positions agree within one pixel of the sketch's scale (a mouse
-  lands on whole pixels; the manifest's boxes have tenths).
+* **Parity**: every development sketch's manifest boxes, drawn on the pad by mouse with its library (snapping
+  off: the boxes are given exactly), against the same boxes given as a vector sketch file to ``stackitup
+  build`` (one warm ``api.Session`` in this process, the same seed and torch thread count). A mouse lands on
+  whole pixels, so the file holds the manifest's boxes rounded to whole pixels: the relation graph, the
+  blocks, their positions, the verdict and the robot's order must be identical. Beside it, how much the
+  rounding itself (at most half a pixel, under a millimetre) changes: the file of whole pixels against the
+  manifest's own tenths.
 * **Latency**: the time from pressing Build to the verdict on the page, warm (the worker's models loaded, a
   build done before), for fresh generator structures of 5, 10 and 20 drawn blocks (the shipped library).
 
@@ -50,8 +52,8 @@ def fetch_json(url: str) -> dict:
         return json.loads(response.read())
 
 
-def compare(from_pad: dict, from_file: dict, pixel_m: float) -> dict:
-    """How the pad's structure.json matches the vector file's."""
+def compare(from_pad: dict, from_file: dict) -> dict:
+    """How one structure.json matches another."""
     same_graph = (from_pad["graph"]["relations"] == from_file["graph"]["relations"]
                   and [(b["id"], b["type"]) for b in from_pad["graph"]["blocks"]]
                   == [(b["id"], b["type"]) for b in from_file["graph"]["blocks"]])
@@ -59,10 +61,10 @@ def compare(from_pad: dict, from_file: dict, pixel_m: float) -> dict:
                                                                            for b in from_file["blocks"]]
     gap = (max(float(np.abs(np.subtract(a["position"], b["position"])).max())
                for a, b in zip(from_pad["blocks"], from_file["blocks"])) if same_blocks else float("inf"))
-    return {"same_graph": same_graph, "same_blocks": same_blocks,
-            "same_verdict": from_pad["stable"] == from_file["stable"], "same_order": from_pad["order"] == from_file["order"],
-            "max_position_gap_mm": round(gap * 1000, 3), "pixel_mm": round(pixel_m * 1000, 3),
-            "within_a_pixel": gap <= pixel_m}
+    same_verdict, same_order = from_pad["stable"] == from_file["stable"], from_pad["order"] == from_file["order"]
+    return {"same_graph": same_graph, "same_blocks": same_blocks, "same_verdict": same_verdict,
+            "same_order": same_order, "max_position_gap_mm": round(gap * 1000, 4),
+            "identical": same_graph and same_blocks and same_verdict and same_order and gap <= 1e-6}
 
 
 def parity(driver, url: str, dev: Path, seed: int, out: Path) -> list[dict]:
@@ -75,6 +77,7 @@ def parity(driver, url: str, dev: Path, seed: int, out: Path) -> list[dict]:
     page = PadPage(driver, url)
     page.upload("upload-library", library_path)
     page.wait_message()
+    page.set_snap(False)
     rows = []
     for entry in json.loads((dev / "manifest.json").read_text()):
         page.element("clear").click()
@@ -88,19 +91,24 @@ def parity(driver, url: str, dev: Path, seed: int, out: Path) -> list[dict]:
             print(f"  {entry['file']}: the pad did not build it: {verdict['message']}", flush=True)
             continue
         from_pad = fetch_json(url.rstrip("/") + verdict["build"]["result"]["files"]["structure.json"])
-        vector = out / "vector" / (Path(entry["file"]).stem + ".json")
-        vector.parent.mkdir(parents=True, exist_ok=True)
-        vector.write_text(json.dumps({"units": "px", "boxes": [{"box": b, "type": t} for t, *b in entry["boxes_px"]]}))
-        result = session.build(vector, seed=seed)
-        folder = out / "from_file" / vector.stem
-        result.write(folder, replay=False)
-        from_file = json.loads((folder / "structure.json").read_text())
-        row.update(compare(from_pad, from_file, result.sketch.scale_m_per_px))
+        built = {}
+        for name, digits in (("whole_px", 0), ("tenths", 1)):
+            vector = out / name / (Path(entry["file"]).stem + ".json")
+            vector.parent.mkdir(parents=True, exist_ok=True)
+            boxes = [{"box": [round(v, digits) if digits else round(v) for v in b], "type": t}
+                     for t, *b in entry["boxes_px"]]
+            vector.write_text(json.dumps({"units": "px", "boxes": boxes}))
+            folder = out / name / vector.stem
+            session.build(vector, seed=seed).write(folder, replay=False)
+            built[name] = json.loads((folder / "structure.json").read_text())
+        row["pad"] = compare(from_pad, built["whole_px"])
+        row["rounding"] = compare(built["whole_px"], built["tenths"])
         rows.append(row)
-        print(f"  {entry['file']}: graph {'=' if row['same_graph'] else 'DIFFERS'}, blocks "
-              f"{'=' if row['same_blocks'] else 'DIFFER'}, verdict {'=' if row['same_verdict'] else 'DIFFERS'}, "
-              f"order {'=' if row['same_order'] else 'DIFFERS'}, positions within {row['max_position_gap_mm']} mm "
-              f"(a pixel: {row['pixel_mm']} mm)", flush=True)
+        a, b = row["pad"], row["rounding"]
+        print(f"  {entry['file']}: the pad against the file of the same boxes: "
+              f"{'identical' if a['identical'] else 'DIFFERENT ' + json.dumps(a)}; whole pixels against tenths: "
+              f"graph {'=' if b['same_graph'] else 'differs'}, positions within {b['max_position_gap_mm']} mm",
+              flush=True)
     return rows
 
 
@@ -196,11 +204,15 @@ def main() -> int:
         rows = [r for r in report["parity"] if "error" not in r]
         n = len(report["parity"])
         print(f"\nparity on {n} development sketches ({n - len(rows)} not built on the pad):")
-        for key in ("same_graph", "same_blocks", "same_verdict", "same_order", "within_a_pixel"):
-            print(f"  {key.replace('_', ' ')}: {sum(r[key] for r in rows)} of {n}")
+        print(f"  the pad against the same boxes as a vector file: {sum(r['pad']['identical'] for r in rows)} of {n} "
+              "identical (graph, blocks, positions, verdict, order)")
+        for key in ("same_graph", "same_blocks", "same_verdict", "same_order"):
+            print(f"    {key.replace('_', ' ')}: {sum(r['pad'][key] for r in rows)} of {n}")
         if rows:
-            print(f"  largest position gap: {max(r['max_position_gap_mm'] for r in rows)} mm "
-                  f"(a pixel: {min(r['pixel_mm'] for r in rows)}-{max(r['pixel_mm'] for r in rows)} mm)")
+            print(f"  rounding the manifest's tenths to whole pixels: the same graph in "
+                  f"{sum(r['rounding']['same_graph'] for r in rows)} of {len(rows)}, the same order in "
+                  f"{sum(r['rounding']['same_order'] for r in rows)}, positions within "
+                  f"{max(r['rounding']['max_position_gap_mm'] for r in rows)} mm")
     print("\n| drawn blocks | builds | Build to verdict, median / max (s) | the build itself, median (s) | stable |")
     print("|---|---|---|---|---|")
     for size in args.sizes:

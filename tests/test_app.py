@@ -269,12 +269,13 @@ def test_a_bad_upload_shows_an_error_and_keeps_the_drawing(page, tmp_path):
 
 def test_a_dev_sketch_drawn_on_the_pad_builds_as_its_vector_file(page, server, tmp_path, default_library):
     """The manifest's boxes drawn by mouse give the relation graph and the structure that the same boxes
-    give as a vector sketch file to `stackitup build` (same library, same seed)."""
+    give as a vector sketch file to `stackitup build` (same library, same seed): identical."""
     entry = next(e for e in json.loads((DATA / "dev" / "manifest.json").read_text()) if e["case"] == "counterweight")
     pad = PadPage(page.driver, page.url)
     pad.upload("upload-library", DATA / "library.json")
     kind, text = pad.wait_message()
     assert kind == "info" and "loaded" in text, text
+    pad.set_snap(False)  # the boxes are given exactly
     for type_name, *box in entry["boxes_px"]:
         pad.draw_box(box, type_name)
     verdict = pad.build(timeout=240, seed=3)
@@ -283,7 +284,9 @@ def test_a_dev_sketch_drawn_on_the_pad_builds_as_its_vector_file(page, server, t
     _, from_pad = call(server.url + build["result"]["files"]["structure.json"])
 
     vector = tmp_path / "boxes.json"
-    vector.write_text(json.dumps({"units": "px", "boxes": [{"box": box, "type": t} for t, *box in entry["boxes_px"]]}))
+    # a mouse lands on whole pixels: the file holds the manifest's boxes rounded to them
+    boxes = [{"box": [round(v) for v in box], "type": t} for t, *box in entry["boxes_px"]]
+    vector.write_text(json.dumps({"units": "px", "boxes": boxes}))
     out = tmp_path / "cli"
     proc = subprocess.run([sys.executable, "-m", "stackitup_drake.cli", "build", str(vector), "--library",
                            str(DATA / "library.json"), "--seed", "3", "--no-replay", "--out", str(out)],
@@ -294,10 +297,5 @@ def test_a_dev_sketch_drawn_on_the_pad_builds_as_its_vector_file(page, server, t
     assert graphs[0]["relations"] == graphs[1]["relations"]
     assert [(b["id"], b["type"]) for b in graphs[0]["blocks"]] == [(b["id"], b["type"]) for b in graphs[1]["blocks"]]
     assert from_pad["stable"] == from_file["stable"] and from_pad["order"] == from_file["order"]
-    assert len(from_pad["blocks"]) == len(from_file["blocks"])
-    # A mouse lands on whole pixels (the manifest's boxes have tenths): the blocks the drawing places agree
-    # within a pixel of the sketch's scale.
-    pixel = json.loads((out / "sketch.json").read_text())["scale_m_per_px"]
-    for a, b in zip(from_pad["blocks"], from_file["blocks"]):
-        assert (a["type"], a["hidden"]) == (b["type"], b["hidden"])
-        assert np.abs(np.subtract(a["position"], b["position"])).max() <= pixel
+    assert [(b["type"], b["hidden"], b["position"]) for b in from_pad["blocks"]] == [
+        (b["type"], b["hidden"], b["position"]) for b in from_file["blocks"]]

@@ -66,11 +66,18 @@ class PadPage:
         self.driver.find_element(self.By.CSS_SELECTOR, f'.swatch[data-type="{type_name or ""}"]').click()
 
     def _to_viewport(self, x: float, y: float) -> tuple[int, int]:
-        """The viewport pixel nearest to canvas pixel (x, y)."""
+        """The viewport pixel over the canvas pixel nearest to (x, y) (the pad rounds the pointer to whole
+        canvas pixels; the canvas may sit at a fractional viewport position)."""
         r = self.driver.execute_script(
             "const c = document.getElementById('canvas'), r = c.getBoundingClientRect();"
             "return [r.left, r.top, r.width / c.width, r.height / c.height];")
-        return round(r[0] + x * r[2]), round(r[1] + y * r[3])
+        return round(r[0] + round(x) * r[2]), round(r[1] + round(y) * r[3])
+
+    def set_snap(self, on: bool) -> None:
+        """Turn edge snapping on or off (off: boxes land exactly where they are drawn)."""
+        box = self.element("snap")
+        if box.is_selected() != on:
+            box.click()
 
     def drag(self, x0: float, y0: float, x1: float, y1: float, steps: int = 4) -> None:
         """Press the mouse at canvas pixel (x0, y0), move to (x1, y1) in ``steps``, release."""
