@@ -214,13 +214,15 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     from stackitup_drake.robot.execute import execute_dir
 
     library = BlockLibrary.load(args.library) if args.library else None  # else the one structure.json names
-    result = execute_dir(args.dir, library, args.scenario, html=not args.no_html, seed=args.seed)
+    result = execute_dir(args.dir, library, args.scenario, html=not args.no_html, seed=args.seed,
+                         closed_loop=not args.open_loop)
     _warn(args.command, result.warnings)
     worst = max(b["position_error_m"] for b in result.blocks)
     worst_angle = max(b["angle_error_deg"] for b in result.blocks)
     print(f"{'built' if result.success else 'FAILED to build'} {len(result.blocks)} blocks in order {result.plan.order}: "
           f"worst error {worst * 1000:.1f} mm, {worst_angle:.2f} deg; standing {result.final_stability:.0%}; "
           f"{len(result.collisions)} collisions (arm or carried block); "
+          f"{len(result.replans)} re-plans; "
           f"{result.sim_time_s:.1f} sim s in {result.wall_time_s:.1f} s "
           f"({result.sim_time_s / max(result.wall_time_s, 1e-9):.2f}x real time); planning "
           f"{result.planning_time_s:.1f} s")
@@ -455,6 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--library", type=Path,
                    help="block library (default: the one in structure.json, else the shipped toy blocks)")
     p.add_argument("--no-html", action="store_true", help="skip the Meshcat replay (faster)")
+    p.add_argument("--open-loop", action="store_true",
+                   help="play the plan without looking (the PlanFollower) instead of the closed-loop PickAndPlace, "
+                   "which checks each grasp and placement and re-plans from the measured state")
     p.set_defaults(func=_cmd_execute)
 
     p = sub.add_parser(

@@ -222,7 +222,9 @@ def page(server):
     driver.quit()
 
 
-def test_an_arch_drawn_by_mouse_builds_and_shows_its_answer(page, server, tmp_path):
+def test_an_arch_drawn_by_mouse_builds_shows_its_answer_and_the_fr3_builds_it(page, server, tmp_path):
+    from selenium.webdriver.support.ui import WebDriverWait
+
     pad = PadPage(page.driver, page.url)
     for item in ARCH:
         pad.draw_box(item["box"], item["type"])
@@ -240,10 +242,18 @@ def test_an_arch_drawn_by_mouse_builds_and_shows_its_answer(page, server, tmp_pa
     assert "/view3d.html" in pad.element("view3d").get_attribute("src")
     assert pad.element("download-zip").get_attribute("href").endswith("download.zip")
     assert pad.element("execute").is_enabled()
-    shot = Path(os.environ.get("STACKITUP_PAD_SCREENSHOT", tmp_path / "pad.png"))
+    shot = tmp_path / "pad.png"
     time.sleep(1.0)  # the Meshcat frame draws
     driver.save_screenshot(str(shot))
     assert shot.stat().st_size > 10_000
+    # Execute: the simulated FR3 builds it, and the page shows its replay
+    settled = driver.execute_script("return pad.settled")
+    pad.element("execute").click()
+    WebDriverWait(driver, 600, poll_frequency=0.2).until(lambda d: d.execute_script("return pad.settled") > settled)
+    robot = pad.element("robot-verdict")
+    assert robot.get_attribute("data-state") == "built", (robot.text, pad.element("message").text)
+    assert robot.text.startswith("built 3 blocks") and "0 collisions" in robot.text
+    assert pad.element("replay").get_attribute("src").endswith("/replay.html")
 
 
 def test_a_bad_upload_shows_an_error_and_keeps_the_drawing(page, tmp_path):

@@ -30,8 +30,9 @@ def test_sources_are_deterministic():
     for port in ("fr3.desired_state", "fr3.desired_acceleration", "hand.desired_state", "fr3.state_estimated",
                  "hand.state_measured", "body_poses", "contact_results"):
         assert port in first["fr3_station"] and port in first["fr3_execution"], port
-    for name in ("plan_follower", "fr3_build_station", "build_supervisor"):
+    for name in ("pick_and_place", "fr3_build_station", "build_supervisor"):
         assert f"name={name}" in first["fr3_execution"], name
+    assert "applied_spatial_force" in first["fr3_station"]  # the disturbances' input (robot/faults.py)
 
 
 @pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz is not installed")

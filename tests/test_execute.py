@@ -123,7 +123,7 @@ def test_supervisor_catches_the_arm_and_the_carried_block():
     columns_pressed()
     assert found(Phase("descent", 0, 0.0, 1.0)) == {("carried block 0", 1)}
     next(bp for bp in plan.blocks if bp.id == 0).slot_walls = (1,)
-    supervisor = BuildSupervisor(station, plan, run.timeline)
+    supervisor = BuildSupervisor(station, plan)
     columns_pressed()
     assert found(Phase("descent", 0, 0.0, 1.0)) == set()
 
@@ -179,7 +179,7 @@ def test_supervisor_reports_a_missed_grasp_and_a_block_off_its_goal():
     structure = Structure([Block(0, "cube_l", size, [0.05, -0.05, size[2] / 2])])
     scenario = load_scenario()
     plan = Planner(scenario, LIB, seed=0).plan(structure)
-    run = BuildRun(plan, scenario, LIB)
+    run = BuildRun(plan, scenario, LIB, closed_loop=False)  # open loop: nothing finds the block
     context = run.station.plant.GetMyMutableContextFromRoot(run.root)
     run.station.plant.SetFreeBodyPose(context, run.station.blocks[0], RigidTransform([0.0, -0.6, size[2] / 2]))
     run.advance_to(run.timeline.duration)

@@ -13,10 +13,14 @@ iteration, a robot phase); a cancelled or failed build leaves no output folder.
 from __future__ import annotations
 
 import itertools
+import json
 import logging
-import multiprocessing as mp
+import socket
+import subprocess
+import sys
 import threading
 import time
+from multiprocessing.connection import Connection
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,19 +70,20 @@ class JobRunner:
         self._running: Job | None = None
         self._options = {"threads": threads, "preload": preload}
         self._closed = False
-        self._ctx = mp.get_context("spawn")  # no fork of a process that may hold Drake or torch threads
         self._start_worker()
 
     def _start_worker(self) -> None:
-        from stackitup_drake.app.worker import worker_main
-
-        parent, child = self._ctx.Pipe()
-        self._process = self._ctx.Process(target=worker_main, args=(child, self._options), daemon=True,
-                                          name="stackitup-pad-worker")
-        self._process.start()
-        child.close()
-        self._conn = parent
-        threading.Thread(target=self._listen, args=(parent, self._process), name="pad-listener", daemon=True).start()
+        # `python -m stackitup_drake.app.worker FD` on one end of a socket pair: a fresh interpreter (no fork of
+        # a process holding Drake or torch threads), and unlike multiprocessing's spawn it does not run the
+        # caller's main script again, so a script without a __main__ guard can start a pad too.
+        ours, theirs = socket.socketpair()
+        self._process = subprocess.Popen(
+            [sys.executable, "-m", "stackitup_drake.app.worker", str(theirs.fileno()), json.dumps(self._options)],
+            pass_fds=(theirs.fileno(),))
+        theirs.close()
+        self._conn = Connection(ours.detach())
+        threading.Thread(target=self._listen, args=(self._conn, self._process), name="pad-listener",
+                         daemon=True).start()
 
     def _send(self, message: tuple) -> None:
         with self._send_lock:
@@ -129,8 +134,9 @@ class JobRunner:
             self._send(("stop",))
         except OSError:
             pass
-        self._process.join(5)
-        if self._process.is_alive():
+        try:
+            self._process.wait(5)
+        except subprocess.TimeoutExpired:
             self._process.kill()
 
     def _finish(self, job: Job, state: str, result: dict | None = None, error: str | None = None) -> None:
@@ -163,12 +169,16 @@ class JobRunner:
                 self._finish(job, FAILED, error=rest[0])
             elif kind == "cancelled":
                 self._finish(job, CANCELLED, error="cancelled")
-        process.join(1)
+        try:
+            code = process.wait(5)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            code = process.wait()
         if self._closed or self._process is not process:
             return
         job = self._running
         if job is not None:  # the worker died under it (a crash in a native library, or killed)
-            self._finish(job, FAILED, error=f"the worker process stopped (exit code {process.exitcode}) during "
-                                            "this job; it has been restarted, with the models loaded again")
-        log.warning("the pad's worker process stopped (exit code %s); restarting it", process.exitcode)
+            self._finish(job, FAILED, error=f"the worker process stopped (exit code {code}) during this job; "
+                                            "it has been restarted, with the models loaded again")
+        log.warning("the pad's worker process stopped (exit code %s); restarting it", code)
         self._start_worker()

@@ -78,7 +78,7 @@ def _present(folder: Path) -> list[str]:
 
 
 def worker_main(conn, options: dict[str, Any]) -> None:
-    """The worker process's loop (multiprocessing target)."""
+    """The worker process's loop on the connection ``conn`` to the server."""
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as the CLI: sleeping OpenMP threads (defaults.py)
     import torch
 
@@ -138,3 +138,10 @@ def _discard(kind: str, folder: Path) -> None:
     if kind == "build":
         shutil.rmtree(folder, ignore_errors=True)
         shutil.rmtree(folder.with_name(folder.name + INPUT_SUFFIX), ignore_errors=True)
+
+
+if __name__ == "__main__":  # python -m stackitup_drake.app.worker FD OPTIONS_JSON (started by jobs.JobRunner)
+    import json
+    from multiprocessing.connection import Connection
+
+    worker_main(Connection(int(sys.argv[1])), json.loads(sys.argv[2]))

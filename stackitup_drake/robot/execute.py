@@ -24,7 +24,9 @@ from stackitup_drake.errors import StackitupError
 from stackitup_drake.io import optional_output, read_json, staged_output, write_bytes_atomic, write_json_atomic
 from stackitup_drake.robot.export import plan_to_dict, trajectory_csv
 from stackitup_drake.robot.order import BuildabilityError
-from stackitup_drake.robot.planner import Plan, Planner
+from stackitup_drake.robot.faults import Faults
+from stackitup_drake.robot.pick_and_place import CONTROL_PERIOD, Course, PickAndPlace
+from stackitup_drake.robot.planner import TRAVEL_HEIGHT, Plan, Planner
 from stackitup_drake.robot.scenario import Scenario, load_scenario
 from stackitup_drake.robot.station import IdleBlocks, PlanFollower, Station, build_station, execution_diagram
 from stackitup_drake.robot.supervisor import (
@@ -56,6 +58,10 @@ class ExecutionResult:
     events: list[Event] = field(default_factory=list)  # the supervisor's: grasps and placements
     plan: Plan | None = None
     warnings: list[str] = field(default_factory=list)  # the optional outputs (the replay) not written
+    replans: list[dict] = field(default_factory=list)  # the closed-loop controller's: time, block, reason
+    failures: list[dict] = field(default_factory=list)  # the blocks it gave up on, with the reason
+    closed_loop: bool = True
+    faults: Faults | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -71,43 +77,80 @@ class ExecutionResult:
             "collisions": [c.__dict__ for c in self.collisions[:20]],
             "n_collisions": len(self.collisions),
             "events": [e.to_dict() for e in self.events],
+            "controller": "pick_and_place (closed loop)" if self.closed_loop else "plan_follower (open loop)",
+            "replans": self.replans,
+            "failures": self.failures,
+            **({"faults": self.faults.to_dict()} if self.faults is not None and self.faults.any else {}),
         }
 
 
 class BuildRun:
-    """One simulated build: the station (built for the plan's blocks, at their supply poses), the
-    PlanFollower driving it and the BuildSupervisor watching it, in one execution Diagram and one
-    Simulator. :meth:`advance_to` steps it phase by phase, and at the start of each holds still the blocks
-    the phase does not handle (IdleBlocks: locking a body and filtering collisions change the plant's and
-    the scene graph's context, which no system of the Diagram may do). ``prepare`` may change the station
-    before its contexts exist (add a renderer)."""
+    """One simulated build: the station (built for the plan's blocks, at their supply poses), a controller
+    driving it (the closed-loop PickAndPlace, or with ``closed_loop=False`` the open-loop PlanFollower) and
+    the BuildSupervisor watching it, in one execution Diagram and one Simulator. :meth:`advance_to` steps
+    it phase by phase (the controller's ``phase``), and at the start of each holds still the blocks the
+    phase does not handle (IdleBlocks: locking a body and filtering collisions change the plant's and the
+    scene graph's context, which no system of the Diagram may do). ``faults`` disturbs the build
+    (faults.py); ``prepare`` may change the station before its contexts exist (add a renderer)."""
 
     def __init__(self, plan: Plan, scenario: Scenario, library: BlockLibrary | None, *,
-                 meshcat: Meshcat | None = None, prepare: Callable[[Station], None] | None = None):
+                 meshcat: Meshcat | None = None, prepare: Callable[[Station], None] | None = None,
+                 closed_loop: bool = True, faults: Faults | None = None, seed: int = 0):
         self.plan = plan
+        self.faults = faults or Faults()
         self.timeline = build_timeline(plan, scenario.hand_controller)
-        self.station = build_station(scenario, plan.structure, plan.supply, library, meshcat=meshcat)
+        start, yaws = self.faults.start_poses(plan)
+        self.station = build_station(self.faults.scenario(scenario), plan.structure, start, library, meshcat=meshcat,
+                                     start_yaws=yaws)
         if prepare is not None:
             prepare(self.station)
-        self.supervisor = BuildSupervisor(self.station, plan, self.timeline)
-        self.diagram = execution_diagram(self.station, PlanFollower(self.timeline.arm, self.timeline.finger),
-                                         (self.supervisor,))
+        self.supervisor = BuildSupervisor(self.station, plan)
+        if closed_loop:
+            planner = Planner(scenario, library, seed=seed)
+            planner.travel_height = max(TRAVEL_HEIGHT, float(plan.structure.lo_hi()[1][:, 2].max()) + 0.15)
+            self.controller = PickAndPlace(self.station, plan, self.timeline, planner, scenario.hand_controller)
+        else:
+            self.controller = PlanFollower(self.timeline)
+        self._pusher = pusher = self.faults.pusher(self.station, plan)
+        watchers = (self.supervisor,) if pusher is None else (self.supervisor, pusher)
+        self.diagram = execution_diagram(self.station, self.controller, watchers)
         self.simulator = Simulator(self.diagram)
         self.root = self.simulator.get_mutable_context()
         self.standing_start: list | None = None  # the block poses when the finished structure is let go
         self._idle = IdleBlocks(self.station)
+        self._phase = self.diagram.GetOutputPort("phase")
         self.simulator.Initialize()
 
+    def phase(self) -> Phase:
+        """The controller's phase now."""
+        return self._phase.Eval(self.root)
+
+    @property
+    def finished(self) -> bool:
+        if isinstance(self.controller, PickAndPlace):
+            return self.course().finished
+        return self.root.get_time() >= self.timeline.duration - 1e-9
+
+    def course(self) -> Course | None:
+        """The closed-loop controller's course (its re-plans and failures); None for the PlanFollower."""
+        if not isinstance(self.controller, PickAndPlace):
+            return None
+        return self.controller.course(self.controller.GetMyContextFromRoot(self.root))
+
     def advance_to(self, t: float) -> None:
-        phases = self.timeline.phases
-        while self.root.get_time() < t:
-            index = self.supervisor.phase_index(self.root.get_time())
-            phase = phases[index]
-            self._idle.hold(self.root, in_play(self.plan, phase))
+        while self.root.get_time() < t - 1e-12 and not (self.finished and self.root.get_time() > 0):
+            now = self.root.get_time()
+            phase = self.phase()
+            play = in_play(self.plan, phase)
+            if self._pusher is not None and play is not None and phase.block_id == self._pusher.after \
+                    and phase.name == "transit":  # the shoved block moves (an idle one is held still)
+                play = play | {self._pusher.target}
+            self._idle.hold(self.root, play)
             if phase.name == "settle" and self.standing_start is None:
                 self.standing_start = self.poses()
-            last = index + 1 == len(phases)
-            self.simulator.AdvanceTo(t if last else min(t, phase.t1))
+            # to the phase's end; past it (the last phase, or a closed-loop check due), one control period on
+            end = phase.t1 if phase.t1 > now + 1e-9 else now + CONTROL_PERIOD
+            self.simulator.AdvanceTo(min(t, end))
 
     def report(self) -> SupervisorReport:
         return self.supervisor.report(self.supervisor.GetMyContextFromRoot(self.root))
@@ -131,25 +174,30 @@ def simulate_plan(
     meshcat: Meshcat | None = None,
     progress: bool = True,
     say: Callable[[str], None] | None = None,
+    closed_loop: bool = True,
+    faults: Faults | None = None,
+    seed: int = 0,
 ) -> tuple[ExecutionResult, Station]:
-    """Simulate ``plan`` in the build station; ``progress`` shows a bar on stderr, ``say`` (instead) gets a
-    line as each phase starts."""
+    """Simulate ``plan`` in the build station, driven by the closed-loop PickAndPlace (``closed_loop``;
+    its re-plans seeded by ``seed``) or the open-loop PlanFollower; ``faults`` disturbs it. ``progress``
+    shows a bar on stderr, ``say`` (instead) gets a line as each phase starts."""
     structure = plan.structure
     if meshcat is not None:
         meshcat.StartRecording(set_visualizations_while_recording=False)
-    run = BuildRun(plan, scenario, library, meshcat=meshcat)
+    run = BuildRun(plan, scenario, library, meshcat=meshcat, closed_loop=closed_loop, faults=faults, seed=seed)
     timeline = run.timeline
     start = time.perf_counter()
     with tqdm(total=round(timeline.duration, 1), unit="sim s", desc="simulating",
               disable=not progress or say is not None,
               bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]") as bar:
-        for phase in timeline.phases:
+        while not run.finished:
+            phase = run.phase()
+            what = f"block {phase.block_id} {phase.name}" if phase.block_id is not None else phase.name
             if say is not None:
-                what = f"block {phase.block_id}: {phase.name}" if phase.block_id is not None else phase.name
-                say(f"robot {phase.t0:.1f} / {timeline.duration:.1f} sim s: {what}")
-            run.advance_to(phase.t1)
-            bar.set_postfix_str(f"block {phase.block_id} {phase.name}" if phase.block_id is not None else phase.name)
-            bar.update(round(phase.t1, 1) - bar.n)
+                say(f"robot {run.root.get_time():.1f} sim s: {what}")
+            bar.set_postfix_str(what)
+            run.advance_to(max(phase.t1, run.root.get_time() + CONTROL_PERIOD))
+            bar.update(round(run.root.get_time(), 1) - bar.n)
     wall = time.perf_counter() - start
     if meshcat is not None:
         meshcat.StopRecording()
@@ -170,9 +218,14 @@ def simulate_plan(
     ]
     stability = float(np.mean(stayed))
     success = all(within) and stability == 1.0 and not report.collisions
+    course = run.course()
+    failures = [] if course is None else course.failures
+    success = success and not failures
     result = ExecutionResult(
         success, stability, blocks, float(simulator.get_context().get_time()), wall, plan.planning_seconds,
         [b.planning_seconds for b in plan.blocks], report.collisions, report.events, plan,
+        replans=[] if course is None else course.replans, failures=failures, closed_loop=course is not None,
+        faults=run.faults,
     )
     return result, run.station
 
@@ -212,8 +265,11 @@ def execute_dir(
     progress: bool = True,
     seed: int = 0,
     say: Callable[[str], None] | None = None,
+    closed_loop: bool = True,
+    faults: Faults | None = None,
 ) -> ExecutionResult:
-    """Plan and simulate the build of DIR/structure.json; write the outputs into DIR atomically. An
+    """Plan and simulate the build of DIR/structure.json (closed loop: PickAndPlace; else open loop), with
+    ``faults`` injected where given; write the outputs into DIR atomically. An
     unbuildable structure raises StackitupError with the reason and the blocks concerned. The library
     defaults to the one structure.json names (as `stackitup build` writes it), else the shipped one.
     ``progress`` shows bars on stderr; ``say``, where given, gets progress lines instead."""
@@ -237,7 +293,8 @@ def execute_dir(
     finally:
         bar.close()
     meshcat = Meshcat() if html else None
-    result, _ = simulate_plan(plan, scenario, library, meshcat=meshcat, progress=progress, say=say)
+    result, _ = simulate_plan(plan, scenario, library, meshcat=meshcat, progress=progress, say=say,
+                              closed_loop=closed_loop, faults=faults, seed=seed)
     timeline = build_timeline(plan, scenario.hand_controller)
     with staged_output(directory) as stage:
         write_json_atomic(stage / "execution.json", result.to_dict())

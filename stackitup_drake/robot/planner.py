@@ -13,7 +13,7 @@ KinematicTrajectoryOptimization segment (trajectories.py): transit, approach, li
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import pairwise
 
 import numpy as np
@@ -215,12 +215,52 @@ class Planner:
             if i != exclude
         ]
 
-    def _plan_block(self, structure, step: Step, supply, goals, placed, supports, offset, q_prev) -> BlockPlan:
-        """``offset``: where the block comes down relative to its goal before it slides in (zero: no slide)."""
+    def replan_block(self, plan: Plan, block_id: int, world: np.ndarray, yaw: float, placed: list[int],
+                     q_now: np.ndarray) -> BlockPlan:
+        """A new cycle for block ``block_id`` of ``plan`` from the measured world: every block's centre now
+        (``world``, (N, 3) following structure.blocks), the block's yaw (rad) about z where it lies, the
+        indices of the blocks standing in the structure (``placed``) and the arm's posture ``q_now`` (9).
+        The grasp turns with the block (the hand holds it as planned); the goal, supports and slide are
+        the plan's. Raises BuildabilityError where no motion is found."""
+        structure = plan.structure
+        old = next(b for b in plan.blocks if b.id == block_id)
+        lo, hi = structure.lo_hi()
+        offset = slide_offset(side_gaps(lo, hi), lo, hi, old.index, placed, old.grasp)
+        step = Step(old.index, old.grasp)
+        bp = self._plan_block(structure, step, plan.supply, plan.goals, placed, old.supports, offset, q_now,
+                              start=np.asarray(world[old.index], float), start_yaw=yaw, world=world)
+        bp.slot_walls = old.slot_walls
+        return bp
+
+    def replan_transit(self, plan: Plan, bp: BlockPlan, world: np.ndarray, q_now: np.ndarray) -> BlockPlan:
+        """``bp`` with its transit (to its pre-grasp) planned again from ``q_now``, the rest as it was."""
+        structure = plan.structure
+        still = [FixedBox(b.id, world[k], b.size) for k, b in enumerate(structure.blocks)]
+        scene = build_planning_scene(self.scenario, still, pad_exempt=(bp.id,))
+        transit = self._segment(scene, "transit", [q_now, full_q(bp.q["pre_grasp"], q_now[7])], [], bp.id)
+        return replace(bp, segments=[transit, *bp.segments[1:]])
+
+    def replan_home(self, plan: Plan, world: np.ndarray, q_now: np.ndarray) -> Segment:
+        """The return to the ready posture from ``q_now`` among the blocks where they are now."""
+        still = [FixedBox(b.id, world[k], b.size) for k, b in enumerate(plan.structure.blocks)]
+        scene = build_planning_scene(self.scenario, still)
+        return self._segment(scene, "home", [q_now, full_q(fr3.Q_READY, q_now[7])], [])
+
+    def _plan_block(self, structure, step: Step, supply, goals, placed, supports, offset, q_prev, *,
+                    start: np.ndarray | None = None, start_yaw: float = 0.0,
+                    world: np.ndarray | None = None) -> BlockPlan:
+        """``offset``: where the block comes down relative to its goal before it slides in (zero: no slide).
+        A re-plan (:meth:`replan_block`) gives where the block lies now (``start``, ``start_yaw``) and every
+        block's centre (``world``); the first plan takes the supply and the goals of the placed blocks."""
         i, g = step.index, step.grasp
         block = structure.blocks[i]
-        bp = BlockPlan(block.id, i, g, supply[i], goals[i], supports)
-        still = self._fixed(structure, supply, goals, placed, None)
+        start = supply[i] if start is None else start
+        pick_g = replace(g, yaw=g.yaw + start_yaw)  # the hand turns with a turned block; it carries it as planned
+        bp = BlockPlan(block.id, i, g, np.array(start, float), goals[i], supports)
+        if world is None:
+            still = self._fixed(structure, supply, goals, placed, None)
+        else:
+            still = [FixedBox(b.id, world[k], b.size) for k, b in enumerate(structure.blocks)]
         pick_scene = build_planning_scene(self.scenario, still, pad_exempt=(block.id,))
         others = [b for b in still if b.id != block.id]
         # Carried through the air the block keeps its true size; shrunk, it may leave the table and come
@@ -229,19 +269,29 @@ class Planner:
         shrunk_scene = build_planning_scene(
             self.scenario, others, HeldBox(block.id, block.size, g.X_BT(), HELD_SHRINK), supports
         )
-        done = self._fixed(structure, supply, goals, [*placed, i], None)
+        if world is None:
+            done = self._fixed(structure, supply, goals, [*placed, i], None)
+        else:
+            done = [FixedBox(b.id, goals[k] if k == i else world[k], b.size) for k, b in enumerate(structure.blocks)]
         release_scene = build_planning_scene(self.scenario, done, pad_exempt=(block.id, *supports))
 
-        # Heights: come down onto and lift the block from above its supply neighbours; lower it onto its
-        # goal from above its nearby placed blocks.
-        grasp_pose = g.X_WT(supply[i])
-        neighbours = [
-            2 * supply[j][2]
-            for j in range(len(supply))
-            if j not in placed and np.linalg.norm(supply[j][:2] - supply[i][:2]) < SUPPLY_NEARBY
-        ]
+        # Heights: come down onto and lift the block from above its supply neighbours (in a re-plan: every
+        # block near where it lies); lower it onto its goal from above its nearby placed blocks.
+        grasp_pose = pick_g.X_WT(start)
+        if world is None:
+            neighbours = [
+                2 * supply[j][2]
+                for j in range(len(supply))
+                if j not in placed and np.linalg.norm(supply[j][:2] - supply[i][:2]) < SUPPLY_NEARBY
+            ]
+        else:
+            neighbours = [
+                world[j][2] + structure.blocks[j].size[2] / 2
+                for j in range(len(world))
+                if np.linalg.norm(world[j][:2] - start[:2]) < SUPPLY_NEARBY
+            ]
         approach = max(APPROACH, max(neighbours) + CLEARANCE - grasp_pose.translation()[2])
-        lift = max(approach, max(neighbours) + CLEARANCE - (supply[i][2] - block.size[2] / 2))
+        lift = max(approach, max(neighbours) + CLEARANCE - (start[2] - block.size[2] / 2))
         place_pose = g.X_WT(goals[i] + [0.0, 0.0, PLACE_DROP])
         beside_pose = g.X_WT(goals[i] + offset + [0.0, 0.0, PLACE_DROP])
         slides = bool(np.any(offset))
@@ -263,7 +313,7 @@ class Planner:
             "retreat": _raised(place_pose, descent),
         }
         opened, held = g.finger_open, g.width / 2
-        seed = _seed_towards(self.base_xy, supply[i], g)
+        seed = _seed_towards(self.base_xy, start, pick_g)
         q = bp.q
         q["pre_grasp"] = self._ik(pick_scene, bp, "pre_grasp", opened, seed)
         q["grasp"], approach_via = self._straight(pick_scene, bp, "pre_grasp", "grasp", opened)

@@ -24,6 +24,7 @@ the block with that force.
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,24 +40,26 @@ from pydrake.geometry import (
     RoleAssign,
     SceneGraph,
 )
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains, RigidBody
 from pydrake.systems.controllers import InverseDynamics
-from pydrake.systems.framework import Diagram, DiagramBuilder, System
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, System
 from pydrake.systems.primitives import AffineSystem, ConstantVectorSource, MatrixGain, PassThrough, TrajectorySource
-from pydrake.trajectories import Trajectory
 
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.robot import fr3_model as fr3
 from stackitup_drake.robot.scenario import Scenario
+from stackitup_drake.robot.timeline import Phase, Timeline
 from stackitup_drake.stability.geometry import block_masses
 from stackitup_drake.stability.sim import DEFAULT_SETTINGS, SimSettings, add_blocks, add_table
 
 FINGER_BODIES = ("fr3_leftfinger", "fr3_rightfinger")
 STATION_INPUTS = ("fr3.desired_state", "fr3.desired_acceleration", "hand.desired_state")
 STATION_OUTPUTS = ("fr3.state_estimated", "hand.state_measured", "body_poses", "contact_results", "query_object")
+CONTROLLER_OUTPUTS = ("phase",)  # what a controller tells the watchers besides the station's inputs
 
 
 @dataclass
@@ -156,10 +159,13 @@ def build_station(
     library: BlockLibrary | None = None,
     settings: SimSettings = DEFAULT_SETTINGS,
     meshcat: Meshcat | None = None,
+    start_yaws: np.ndarray | None = None,
 ) -> Station:
-    """The station with the blocks of ``structure`` at ``start_positions`` (N, 3), as a Diagram with named
-    ports (STATION_INPUTS, STATION_OUTPUTS): the arm and hand controllers are inside, their references come
-    in through the input ports (from a PlanFollower, or any controller of the same ports)."""
+    """The station with the blocks of ``structure`` at ``start_positions`` (N, 3) (turned about z by
+    ``start_yaws``, rad, where given), as a Diagram with named ports (STATION_INPUTS, STATION_OUTPUTS, and
+    the optional input ``applied_spatial_force`` for disturbances): the arm and hand controllers are inside,
+    their references come in through the input ports (from a PlanFollower, a PickAndPlace, or any
+    controller of the same ports)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     # The table and blocks first: sim.add_blocks adds bodies to the default model instance, which the
@@ -167,8 +173,9 @@ def build_station(
     supply = Structure([Block(b.id, b.type, b.size, p) for b, p in zip(structure.blocks, start_positions)])
     table = add_table(plant, settings, covering=supply, lockable=True)
     bodies = add_blocks(plant, structure, block_masses(structure, library, settings.density), settings, library)
-    for body, position in zip(bodies, start_positions):
-        plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(position))
+    yaws = np.zeros(len(bodies)) if start_yaws is None else start_yaws
+    for body, position, yaw in zip(bodies, start_positions, yaws):
+        plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(RotationMatrix.MakeZRotation(yaw), position))
     parser = Parser(plant)
     parser.package_map().Add(fr3.FR3_PACKAGE, str(fr3.FR3_MODEL_DIR))
     ProcessModelDirectives(scenario.model_directives(), parser)
@@ -210,6 +217,7 @@ def build_station(
     zero = builder.AddSystem(ConstantVectorSource(np.zeros(2)))
     builder.Connect(zero.get_output_port(), plant.get_actuation_input_port(hand))
 
+    builder.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
     builder.ExportOutput(plant.get_state_output_port(arm), "fr3.state_estimated")
     builder.ExportOutput(plant.get_state_output_port(hand), "hand.state_measured")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
@@ -226,27 +234,46 @@ def build_station(
     )
 
 
+class PhaseClock(LeafSystem):
+    """The plan's phase at the current time (output ``phase``, a timeline.Phase)."""
+
+    def __init__(self, phases: list[Phase]):
+        super().__init__()
+        self.set_name("phase_clock")
+        self._phases, self._starts = phases, [p.t0 for p in phases]
+        self.DeclareAbstractOutputPort("phase", lambda: AbstractValue.Make(phases[0]),
+                                       lambda c, out: out.set_value(self.phase_at(c.get_time())))
+
+    def phase_at(self, t: float) -> Phase:
+        return self._phases[max(0, min(bisect.bisect_right(self._starts, t) - 1, len(self._phases) - 1))]
+
+
 class PlanFollower(Diagram):
     """The open-loop controller of the station: the planned arm motion and finger command as references
-    (outputs fr3.desired_state, fr3.desired_acceleration and hand.desired_state, the station's inputs)."""
+    (outputs fr3.desired_state, fr3.desired_acceleration and hand.desired_state, the station's inputs), and
+    the plan's ``phase``."""
 
-    def __init__(self, arm_trajectory: Trajectory, finger_trajectory: Trajectory):
+    def __init__(self, timeline: Timeline):
         super().__init__()
         builder = DiagramBuilder()
-        arm = builder.AddNamedSystem("arm_reference", TrajectorySource(arm_trajectory, 1))
-        accel = builder.AddNamedSystem("arm_acceleration", TrajectorySource(arm_trajectory.MakeDerivative(2)))
-        finger = builder.AddNamedSystem("hand_reference", TrajectorySource(finger_trajectory, 1))
+        arm = builder.AddNamedSystem("arm_reference", TrajectorySource(timeline.arm, 1))
+        accel = builder.AddNamedSystem("arm_acceleration", TrajectorySource(timeline.arm.MakeDerivative(2)))
+        finger = builder.AddNamedSystem("hand_reference", TrajectorySource(timeline.finger, 1))
+        clock = builder.AddSystem(PhaseClock(timeline.phases))
         builder.ExportOutput(arm.get_output_port(), "fr3.desired_state")
         builder.ExportOutput(accel.get_output_port(), "fr3.desired_acceleration")
         builder.ExportOutput(finger.get_output_port(), "hand.desired_state")
+        builder.ExportOutput(clock.get_output_port(), "phase")
         builder.BuildInto(self)
         self.set_name("plan_follower")
 
 
 def execution_diagram(station: Station, controller: System, watchers: tuple[System, ...] = ()) -> Diagram:
     """The station and a controller in one Diagram, every station input fed by the controller's output
-    of the same name (STATION_INPUTS); each watcher's inputs fed by the station's outputs of their names.
-    The station's outputs and the watchers' stay exported under their names."""
+    of the same name (STATION_INPUTS), every controller input by the station's output of its name (a
+    closed-loop controller); each watcher's inputs fed by the station's or (``phase``) the controller's
+    outputs of their names. The station's, the controller's other and the watchers' outputs stay exported
+    under their names."""
     builder = DiagramBuilder()
     builder.AddSystem(station.diagram)
     builder.AddSystem(controller)
@@ -258,9 +285,21 @@ def execution_diagram(station: Station, controller: System, watchers: tuple[Syst
         builder.AddSystem(watcher)
         for k in range(watcher.num_input_ports()):
             port = watcher.get_input_port(k)
-            builder.Connect(station.diagram.GetOutputPort(port.get_name()), port)
+            source = controller if port.get_name() in CONTROLLER_OUTPUTS else station.diagram
+            builder.Connect(source.GetOutputPort(port.get_name()), port)
         for k in range(watcher.num_output_ports()):
-            builder.ExportOutput(watcher.get_output_port(k), watcher.get_output_port(k).get_name())
+            port = watcher.get_output_port(k)
+            if station.diagram.HasInputPort(port.get_name()):  # a disturbance (faults.Pusher)
+                builder.Connect(port, station.diagram.GetInputPort(port.get_name()))
+            else:
+                builder.ExportOutput(port, port.get_name())
+    for k in range(controller.num_input_ports()):  # a closed-loop controller reads the station
+        port = controller.get_input_port(k)
+        builder.Connect(station.diagram.GetOutputPort(port.get_name()), port)
+    for k in range(controller.num_output_ports()):
+        name = controller.get_output_port(k).get_name()
+        if name not in STATION_INPUTS:
+            builder.ExportOutput(controller.get_output_port(k), name)
     diagram = builder.Build()
     diagram.set_name("fr3_execution")
     return diagram

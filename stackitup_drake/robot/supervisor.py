@@ -9,13 +9,12 @@ keeps, in its abstract state, what went wrong and what went right:
   ``missed_grasp`` when they closed past it), and at the end of its retreat, the block's pose against its
   goal (``placed``, or ``off_goal`` beyond POSITION_TOL / ANGLE_TOL_DEG).
 
-Its ``phase`` output is the plan's phase at the current time. It commands nothing: the PlanFollower drives the
-station.
+It reads the phase from the controller's ``phase`` output (the PlanFollower's plan, or the PickAndPlace
+controller's course). It commands nothing.
 """
 
 from __future__ import annotations
 
-import bisect
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -25,7 +24,7 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from stackitup_drake.robot.planner import Plan
 from stackitup_drake.robot.station import Station
-from stackitup_drake.robot.timeline import Phase, Timeline
+from stackitup_drake.robot.timeline import Phase
 
 SUPERVISOR_PERIOD = 0.01  # s between looks
 POSITION_TOL = 0.005  # m: a placed block's centre from its goal
@@ -71,16 +70,14 @@ class Event:
 class SupervisorReport:
     collisions: list[Collision] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
-    last_phase: int = -1  # index into the timeline's phases at the previous look
+    last_phase: Phase | None = None  # the controller's phase at the previous look
 
 
 class BuildSupervisor(LeafSystem):
-    def __init__(self, station: Station, plan: Plan, timeline: Timeline):
+    def __init__(self, station: Station, plan: Plan):
         super().__init__()
         self.set_name("build_supervisor")
         plant = station.plant
-        self._phases = timeline.phases
-        self._starts = [p.t0 for p in timeline.phases]
         self._plan_of = {bp.id: bp for bp in plan.blocks}
         self._goal_of = {b.id: plan.goals[k] for k, b in enumerate(plan.structure.blocks)}
         self._lowered_onto = {bp.id: {*bp.supports, *bp.slot_walls} for bp in plan.blocks}
@@ -96,20 +93,13 @@ class BuildSupervisor(LeafSystem):
         self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         self.DeclareAbstractInputPort("body_poses", plant.get_body_poses_output_port().Allocate())
         self.DeclareVectorInputPort("hand.state_measured", 4)
+        self.DeclareAbstractInputPort("phase", AbstractValue.Make(Phase("home", None, 0.0, 0.0)))
         self._report = self.DeclareAbstractState(AbstractValue.Make(SupervisorReport()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(SUPERVISOR_PERIOD, 0.0, self._look)
-        self.DeclareAbstractOutputPort("phase", lambda: AbstractValue.Make(self._phases[0]),
-                                       lambda c, out: out.set_value(self.phase_at(c.get_time())))
         self.DeclareAbstractOutputPort(
             "report", lambda: AbstractValue.Make(SupervisorReport()),
             lambda c, out: out.set_value(c.get_abstract_state(self._report).get_value()),
             prerequisites_of_calc={self.abstract_state_ticket(self._report)})
-
-    def phase_index(self, t: float) -> int:
-        return max(0, min(bisect.bisect_right(self._starts, t) - 1, len(self._phases) - 1))
-
-    def phase_at(self, t: float) -> Phase:
-        return self._phases[self.phase_index(t)]
 
     def report(self, context) -> SupervisorReport:
         return context.get_abstract_state(self._report).get_value()
@@ -117,14 +107,14 @@ class BuildSupervisor(LeafSystem):
     def _look(self, context, state) -> EventStatus:
         t = round(context.get_time(), 3)
         old = self.report(context)
-        index = self.phase_index(context.get_time())
-        collisions = self.unwanted_contacts(self.get_input_port(0).Eval(context), self._phases[index], t)
+        phase = self.get_input_port(3).Eval(context)
+        collisions = self.unwanted_contacts(self.get_input_port(0).Eval(context), phase, t)
         events = []
-        if old.last_phase >= 0 and index != old.last_phase:
-            events = self._phase_ended(context, self._phases[old.last_phase], t)
-        if collisions or events or index != old.last_phase:
+        if old.last_phase is not None and phase != old.last_phase:
+            events = self._phase_ended(context, old.last_phase, t)
+        if collisions or events or phase != old.last_phase:
             state.get_mutable_abstract_state(self._report).set_value(replace(
-                old, collisions=old.collisions + collisions, events=old.events + events, last_phase=index))
+                old, collisions=old.collisions + collisions, events=old.events + events, last_phase=phase))
         return EventStatus.Succeeded()
 
     def _phase_ended(self, context, phase: Phase, t: float) -> list[Event]:

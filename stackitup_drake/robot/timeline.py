@@ -16,7 +16,7 @@ import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
 from stackitup_drake.robot import fr3_model as fr3
-from stackitup_drake.robot.planner import Plan
+from stackitup_drake.robot.planner import BlockPlan, Plan
 from stackitup_drake.robot.scenario import HandControllerConfig
 
 SAMPLE_DT = 0.01  # s between samples of the optimised B-splines in the arm trajectory
@@ -45,12 +45,12 @@ class Timeline:
 
 
 class _Builder:
-    def __init__(self, q0: np.ndarray, finger0: float):
-        self.t = 0.0
-        self.times = [0.0]
+    def __init__(self, q0: np.ndarray, finger0: float, t0: float = 0.0):
+        self.t = t0
+        self.times = [t0]
         self.q = [q0[:7]]
         self.qd = [np.zeros(7)]
-        self.finger_t = [0.0]
+        self.finger_t = [t0]
         self.finger_v = [finger0]
         self.phases: list[Phase] = []
 
@@ -85,10 +85,22 @@ class _Builder:
 
 
 def build_timeline(plan: Plan, hand: HandControllerConfig) -> Timeline:
-    finger = fr3.FINGER_POSITION_UPPER
-    b = _Builder(np.array(fr3.Q_READY), finger)
+    """The whole plan from the ready posture at t = 0."""
+    return timeline_of(plan.blocks, plan.home, hand, 0.0, np.array(fr3.Q_READY), fr3.FINGER_POSITION_UPPER)
+
+
+def timeline_of(blocks: list[BlockPlan], home, hand: HandControllerConfig, t0: float, q0: np.ndarray,
+                finger0: float, reopen: float | None = None) -> Timeline:
+    """The cycles of ``blocks`` and the ``home`` segment from time ``t0``, the arm at ``q0`` and the
+    fingers at ``finger0`` (a closed-loop re-plan starts where the robot is). ``reopen``: first open the
+    fingers to this (the hand closed on nothing, or lets go of a block to pick it again)."""
+    finger = finger0
+    b = _Builder(np.asarray(q0, float), finger, t0)
+    if reopen is not None:
+        b.fingers("reopen", blocks[0].id if blocks else None, [(abs(reopen - finger) / hand.speed + 0.05, reopen)])
+        finger = reopen
     speed = hand.speed
-    for bp in plan.blocks:
+    for bp in blocks:
         opened, width = bp.grasp.finger_open, bp.grasp.width / 2
         for segment in bp.segments:
             if segment.name == "approach":
@@ -100,7 +112,8 @@ def build_timeline(plan: Plan, hand: HandControllerConfig) -> Timeline:
             if segment.name == "approach":
                 b.fingers("close", bp.id, [(opened / speed, 0.0), (SQUEEZE_TIME, 0.0)])
         finger = opened
-    b.motion("home", None, plan.home.trajectory)
+    if home is not None:  # None: the robot stays where it is (a closed-loop run that found no way home)
+        b.motion("home", None, home.trajectory)
     b.fingers("settle", None, [(SETTLE_TIME, finger)])
     arm = PiecewisePolynomial.CubicHermite(np.array(b.times), np.array(b.q).T, np.array(b.qd).T)
     fingers = PiecewisePolynomial.FirstOrderHold(np.array(b.finger_t), np.array(b.finger_v)[None, :])

@@ -99,8 +99,9 @@ def station_dot() -> str:
 
 
 def execution_dot() -> str:
-    """The execution Diagram that `execute` runs: the PlanFollower driving the station through its ports,
-    the BuildSupervisor watching it (the plan of the two-block example)."""
+    """The execution Diagram that `execute` runs: the closed-loop PickAndPlace driving the station through
+    its ports and reading its measured state, the BuildSupervisor watching it (the plan of the two-block
+    example)."""
     from stackitup_drake.robot.execute import BuildRun
     from stackitup_drake.robot.scenario import load_scenario
 

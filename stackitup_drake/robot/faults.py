@@ -1,0 +1,111 @@
+"""Disturbances injected into a simulated build, to test the closed-loop controller (benchmarks/execute_faults.py):
+
+- ``supply_offset`` (m) and ``supply_yaw_deg``: every block starts that far from where the plan picks it, in a
+  seeded random direction, turned by that much either way;
+- ``finger_friction``: the finger pads' friction coefficient scaled by this;
+- ``push`` (m): once the first block is placed, while the robot goes for the next, a horizontal shove for
+  PUSH_DURATION at the bottom of the first block (at its bottom face: it slides rather than tips), in a
+  seeded random direction, of the force that slides a lone block about this far on the table (Coulomb
+  friction: f (f - 1) mu g tau^2 / 2 for a force f times its friction).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.framework import LeafSystem
+
+from stackitup_drake.robot.planner import Plan
+from stackitup_drake.robot.scenario import Scenario
+from stackitup_drake.robot.station import Station
+from stackitup_drake.robot.timeline import Phase
+from stackitup_drake.stability.sim import DEFAULT_SETTINGS
+
+PUSH_DURATION = 0.1  # s
+
+
+@dataclass(frozen=True)
+class Faults:
+    supply_offset: float = 0.0
+    supply_yaw_deg: float = 0.0
+    finger_friction: float = 1.0
+    push: float = 0.0
+    seed: int = 0
+
+    @property
+    def any(self) -> bool:
+        return bool(self.supply_offset or self.supply_yaw_deg or self.finger_friction != 1.0 or self.push)
+
+    def to_dict(self) -> dict:
+        return {"supply_offset_m": self.supply_offset, "supply_yaw_deg": self.supply_yaw_deg,
+                "finger_friction_scale": self.finger_friction, "push_N": self.push, "seed": self.seed}
+
+    def start_poses(self, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
+        """Where the blocks really start: (N, 3) centres and (N,) yaws (rad), following structure.blocks."""
+        rng = np.random.default_rng([self.seed, 26])
+        n = len(plan.structure.blocks)
+        angle = rng.uniform(0, 2 * np.pi, n)
+        positions = plan.supply + self.supply_offset * np.column_stack([np.cos(angle), np.sin(angle), np.zeros(n)])
+        yaws = np.radians(self.supply_yaw_deg) * rng.choice([-1.0, 1.0], n)
+        return positions, yaws
+
+    def scenario(self, scenario: Scenario) -> Scenario:
+        """The scenario with the finger pads' friction scaled."""
+        pad = replace(scenario.pad_contact, friction=scenario.pad_contact.friction * self.finger_friction)
+        return replace(scenario, pad_contact=pad)
+
+    def pusher(self, station: Station, plan: Plan) -> Pusher | None:
+        if not self.push or len(plan.blocks) < 2:
+            return None
+        angle = np.random.default_rng([self.seed, 27]).uniform(0, 2 * np.pi)
+        first = plan.blocks[0]
+        size = next(b.size for b in plan.structure.blocks if b.id == first.id)
+        body = station.blocks[first.id]
+        mass = body.default_mass()
+        mu, g = DEFAULT_SETTINGS.friction, 9.81
+        # f (f - 1) = 2 d / (mu g tau^2): the force, in multiples of the friction, that slides it ``push``
+        ratio = 2 * self.push / (mu * g * PUSH_DURATION**2)
+        f = (1 + np.sqrt(1 + 4 * ratio)) / 2
+        force = f * mu * mass * g
+        return Pusher(station, first.id, plan.blocks[1].id, force * np.array([np.cos(angle), np.sin(angle), 0.0]),
+                      bottom=-size[2] / 2 + 0.002)
+
+
+class Pusher(LeafSystem):
+    """Shoves block ``target`` once: for PUSH_DURATION from the start of block ``after``'s transit (input
+    ``phase``), the force ``force`` (N, world frame) at ``bottom`` (m below its centre). Output
+    ``applied_spatial_force``, for the station's input of that name."""
+
+    def __init__(self, station: Station, target: int, after: int, force: np.ndarray, bottom: float):
+        super().__init__()
+        self.set_name("pusher")
+        self.target, self.after = target, after
+        self._body = station.blocks[target].index()
+        self._after, self._force, self._bottom = after, force, bottom
+        self.DeclareAbstractInputPort("phase", AbstractValue.Make(Phase("home", None, 0.0, 0.0)))
+        self._start = self.DeclareAbstractState(AbstractValue.Make(-1.0))  # when the shove began (-1: not yet)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(0.01, 0.0, self._watch)
+        self.DeclareAbstractOutputPort(
+            "applied_spatial_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]), self._output,
+            prerequisites_of_calc={self.abstract_state_ticket(self._start)})
+
+    def _watch(self, context, state) -> None:
+        phase = self.get_input_port(0).Eval(context)
+        if context.get_abstract_state(self._start).get_value() < 0 and phase.name == "transit" \
+                and phase.block_id == self._after:
+            state.get_mutable_abstract_state(self._start).set_value(float(context.get_time()))
+
+    def _output(self, context, out) -> None:
+        start = context.get_abstract_state(self._start).get_value()
+        forces = []
+        if start >= 0 and context.get_time() < start + PUSH_DURATION:
+            push = ExternallyAppliedSpatialForce()
+            push.body_index = self._body
+            push.p_BoBq_B = np.array([0.0, 0.0, self._bottom])
+            push.F_Bq_W = SpatialForce(np.zeros(3), self._force)
+            forces.append(push)
+        out.set_value(forces)
