@@ -3,7 +3,8 @@
 Every structure is planned as usual, then built with all three disturbances of issue 26 at once
 (robot/faults.py): each block starts ``--offset`` (5 mm) from where the plan picks it, turned by
 ``--yaw`` (5 degrees) either way; the finger pads' friction scaled by ``--friction`` (0.5); and once the
-first block stands, a shove that slides it about ``--push`` (1 cm). Success is `execute`'s: every block
+first block stands, a shove of ``--push`` (2) times its sliding friction for 0.1 s (about 1.5 cm for a
+5 cm cube). Success is `execute`'s: every block
 within 5 mm and 3 degrees of its goal, the structure standing, no collision, no block given up. Reported:
 the success rate, the re-plans (and how many followed a failed check) and every failure with its block
 and reason; with ``--open-loop-too`` also the open-loop PlanFollower on the same disturbances.
@@ -66,7 +67,8 @@ def main() -> int:
     ap.add_argument("--offset", type=float, default=0.005, help="m (default 0.005)")
     ap.add_argument("--yaw", type=float, default=5.0, help="degrees (default 5)")
     ap.add_argument("--friction", type=float, default=0.5, help="finger friction scale (default 0.5)")
-    ap.add_argument("--push", type=float, default=0.01, help="m the shove slides the first block (default 0.01)")
+    ap.add_argument("--push", type=float, default=2.0,
+                    help="the shove on the first placed block, in multiples of its sliding friction (default 2)")
     ap.add_argument("--open-loop-too", action="store_true", help="also the open-loop PlanFollower")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out/execute_faults"))
@@ -112,7 +114,7 @@ def main() -> int:
     print(f"\nstructures: {len(cases)} ({args.structures} generator of {args.min_blocks}-{args.max_blocks} blocks + "
           f"3 hand-made); unbuildable: {len({r['name'] for r in rows if 'unbuildable' in r})}")
     print(f"disturbances: supply {args.offset * 1000:.0f} mm / {args.yaw:.0f} deg, finger friction x{args.friction}, "
-          f"a shove of ~{args.push * 100:.0f} cm on the first placed block")
+          f"a shove of {args.push:g} x its sliding friction on the first placed block")
     for closed in ([True, False] if args.open_loop_too else [True]):
         mine = [r for r in built if r["closed_loop"] == closed]
         if not mine:

@@ -187,3 +187,53 @@ def test_supervisor_reports_a_missed_grasp_and_a_block_off_its_goal():
     assert [e.kind for e in events] == ["missed_grasp", "off_goal"], events
     assert events[0].detail["finger_mm"] < events[0].detail["half_width_mm"] - 2.0
     assert events[1].detail["position_error_mm"] > 500
+
+
+def test_pick_and_place_picks_a_block_where_it_lies_and_recovers_a_pushed_one():
+    """Both blocks start 5 mm off and turned 5 degrees from where the plan picks them, and once the first
+    stands it is shoved (twice its sliding friction for 0.1 s): the closed-loop controller plans each pick
+    again from where the block lies, sees the shoved block off its goal at the end of the next transit
+    and places it again; everything ends within tolerance. The open-loop follower, on the same disturbances, leaves the
+    shoved block where the shove left it."""
+    from stackitup_drake.robot.execute import simulate_plan
+    from stackitup_drake.robot.faults import Faults
+
+    size = LIB["cube_l"].size
+    structure = Structure([Block(0, "cube_l", size, [-0.04, -0.05, size[2] / 2]),
+                           Block(1, "cube_l", size, [0.04, -0.05, size[2] / 2])])
+    scenario = load_scenario()
+    plan = Planner(scenario, LIB, seed=0).plan(structure)
+    faults = Faults(supply_offset=0.005, supply_yaw_deg=5.0, push=2.0, seed=3)
+    result, _ = simulate_plan(plan, scenario, LIB, progress=False, faults=faults)
+    reasons = [r["reason"] for r in result.replans]
+    assert sum(r.startswith("lies 5.0 mm and 5.0 deg") for r in reasons) == 2, reasons
+    again = [r for r in result.replans if r["reason"].startswith("pushed off its goal")]
+    assert len(again) == 1 and again[0]["block"] == plan.order[0] and again[0]["failed_attempts"] == 1, reasons
+    assert result.success and not result.failures, (result.blocks, result.failures)
+    assert all(b["position_error_m"] < 0.005 and b["angle_error_deg"] < 3.0 for b in result.blocks)
+    assert result.to_dict()["faults"]["push_times_friction"] == 2.0 and result.to_dict()["replans"] == result.replans
+
+    open_loop, _ = simulate_plan(plan, scenario, LIB, progress=False, faults=faults, closed_loop=False)
+    first = next(b for b in open_loop.blocks if b["id"] == plan.order[0])
+    assert not open_loop.success and first["position_error_m"] > 0.005 and not open_loop.replans
+
+
+def test_pick_and_place_gives_up_on_a_block_it_cannot_pick_and_says_why():
+    """A block lies on its side, out of its supply slot: the controller cannot pick it top-down and
+    reports it failed, with the reason, instead of grasping at air."""
+    size = LIB["column"].size
+    structure = Structure([Block(0, "column", size, [0.05, -0.05, size[2] / 2])])
+    scenario = load_scenario()
+    plan = Planner(scenario, LIB, seed=0).plan(structure)
+    run = BuildRun(plan, scenario, LIB)
+    context = run.station.plant.GetMyMutableContextFromRoot(run.root)
+    from pydrake.math import RotationMatrix
+
+    lying = RigidTransform(RotationMatrix.MakeXRotation(1.5708), [*plan.supply[0][:2], size[1] / 2])
+    run.station.plant.SetFreeBodyPose(context, run.station.blocks[0], lying)
+    while not run.finished:
+        run.advance_to(run.root.get_time() + 1.0)
+    course = run.course()
+    assert len(course.failures) == 1 and course.failures[0]["block"] == 0
+    assert "tilted" in course.failures[0]["reason"] and "picked top-down" in course.failures[0]["reason"]
+    assert run.report().events == [] and run.root.get_time() < 6.0  # no grasp tried: straight home

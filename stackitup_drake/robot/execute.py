@@ -142,8 +142,8 @@ class BuildRun:
             now = self.root.get_time()
             phase = self.phase()
             play = in_play(self.plan, phase)
-            if self._pusher is not None and play is not None and phase.block_id == self._pusher.after \
-                    and phase.name == "transit":  # the shoved block moves (an idle one is held still)
+            if self._pusher is not None and play is not None and phase.name == "transit" \
+                    and phase.block_id == self._pusher.after:  # a shoved block moves (an idle one is held)
                 play = play | {self._pusher.target}
             self._idle.hold(self.root, play)
             if phase.name == "settle" and self.standing_start is None:

@@ -3,10 +3,11 @@
 - ``supply_offset`` (m) and ``supply_yaw_deg``: every block starts that far from where the plan picks it, in a
   seeded random direction, turned by that much either way;
 - ``finger_friction``: the finger pads' friction coefficient scaled by this;
-- ``push`` (m): once the first block is placed, while the robot goes for the next, a horizontal shove for
-  PUSH_DURATION at the bottom of the first block (at its bottom face: it slides rather than tips), in a
-  seeded random direction, of the force that slides a lone block about this far on the table (Coulomb
-  friction: f (f - 1) mu g tau^2 / 2 for a force f times its friction).
+- ``push``: once the first block is placed, as the arm sets off for the next one (the start of its
+  transit), a horizontal shove for PUSH_DURATION at the bottom of the first block (at its bottom face: it
+  slides rather than tips), in a seeded random direction, of this many times the block's sliding friction on
+  the table (mu m g). Below about 1.3 the block does not move; 2 slides a lone 5 cm cube 1-3 cm. (The run
+  keeps the shoved block in play through that transit: BuildRun.)
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ class Faults:
 
     def to_dict(self) -> dict:
         return {"supply_offset_m": self.supply_offset, "supply_yaw_deg": self.supply_yaw_deg,
-                "finger_friction_scale": self.finger_friction, "push_N": self.push, "seed": self.seed}
+                "finger_friction_scale": self.finger_friction, "push_times_friction": self.push, "seed": self.seed}
 
     def start_poses(self, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
         """Where the blocks really start: (N, 3) centres and (N,) yaws (rad), following structure.blocks."""
@@ -64,20 +65,14 @@ class Faults:
         angle = np.random.default_rng([self.seed, 27]).uniform(0, 2 * np.pi)
         first = plan.blocks[0]
         size = next(b.size for b in plan.structure.blocks if b.id == first.id)
-        body = station.blocks[first.id]
-        mass = body.default_mass()
-        mu, g = DEFAULT_SETTINGS.friction, 9.81
-        # f (f - 1) = 2 d / (mu g tau^2): the force, in multiples of the friction, that slides it ``push``
-        ratio = 2 * self.push / (mu * g * PUSH_DURATION**2)
-        f = (1 + np.sqrt(1 + 4 * ratio)) / 2
-        force = f * mu * mass * g
+        force = self.push * DEFAULT_SETTINGS.friction * station.blocks[first.id].default_mass() * 9.81
         return Pusher(station, first.id, plan.blocks[1].id, force * np.array([np.cos(angle), np.sin(angle), 0.0]),
                       bottom=-size[2] / 2 + 0.002)
 
 
 class Pusher(LeafSystem):
-    """Shoves block ``target`` once: for PUSH_DURATION from the start of block ``after``'s transit (input
-    ``phase``), the force ``force`` (N, world frame) at ``bottom`` (m below its centre). Output
+    """Shoves block ``target`` once, for PUSH_DURATION from the start of block ``after``'s transit (input
+    ``phase``): the force ``force`` (N, world frame) at ``bottom`` (m below its centre). Output
     ``applied_spatial_force``, for the station's input of that name."""
 
     def __init__(self, station: Station, target: int, after: int, force: np.ndarray, bottom: float):
@@ -85,7 +80,7 @@ class Pusher(LeafSystem):
         self.set_name("pusher")
         self.target, self.after = target, after
         self._body = station.blocks[target].index()
-        self._after, self._force, self._bottom = after, force, bottom
+        self._force, self._bottom = force, bottom
         self.DeclareAbstractInputPort("phase", AbstractValue.Make(Phase("home", None, 0.0, 0.0)))
         self._start = self.DeclareAbstractState(AbstractValue.Make(-1.0))  # when the shove began (-1: not yet)
         self.DeclarePeriodicUnrestrictedUpdateEvent(0.01, 0.0, self._watch)
@@ -96,7 +91,7 @@ class Pusher(LeafSystem):
     def _watch(self, context, state) -> None:
         phase = self.get_input_port(0).Eval(context)
         if context.get_abstract_state(self._start).get_value() < 0 and phase.name == "transit" \
-                and phase.block_id == self._after:
+                and phase.block_id == self.after:
             state.get_mutable_abstract_state(self._start).set_value(float(context.get_time()))
 
     def _output(self, context, out) -> None:

@@ -5,9 +5,9 @@ It follows the planned motion phase by phase (transit, open, approach, close, li
 measured state (the station's body_poses, hand.state_measured) where a phase begins or ends:
 
 - before each block's transit: where the block lies. Farther than REPLAN_POSITION or REPLAN_YAW_DEG from
-  where the plan picks it up, its cycle is planned again from where it lies (the hand turns with it); and
-  whether a block already placed has been pushed off its goal (then it is placed again first, if nothing
-  stands on it);
+  where the plan picks it up, its cycle is planned again from where it lies (the hand turns with it);
+- before and after each transit and after each placement: whether a block already placed has been pushed
+  off its goal (then it is placed again first, if nothing stands on it);
 - at the end of the grasp: whether the fingers closed on the block (finger width, as the real hand's);
 - at the end of the lift and the transport: whether the block still sits in the hand as it was grasped;
 - at the end of the retreat: the block's pose against its goal (POSITION_TOL, ANGLE_TOL_DEG).
@@ -154,19 +154,14 @@ class PickAndPlace(LeafSystem):
         phase = course.phase
         if phase.name != "transit" or not course.blocks:
             return course, False
+        course, replanned = self._check_placed(context, course, t)
+        if replanned:
+            return course, True
         world, rotations = self._measure(context)
-        for k in course.placed:  # a placed block pushed off its goal is placed again, if nothing stands on it
-            block_id = self._ids[k]
-            error, angle = goal_error(world[k], rotations[k], self._goal_of[block_id])
-            if (error > POSITION_TOL or angle > ANGLE_TOL_DEG) and not self._carries(k, course.placed):
-                course.placed.remove(k)
-                course.blocks.insert(0, next(b for b in self._plan.blocks if b.id == block_id))
-                return self._recover(context, course, block_id, t, f"pushed off its goal ({error * 1000:.1f} mm, "
-                                                                   f"{angle:.1f} deg)", reopen=False), True
         bp = course.blocks[0]
         k = self._index_of[bp.id]
         offset = float(np.linalg.norm(world[k] - bp.supply))
-        yaw = abs(np.degrees(_yaw(rotations[k])))
+        yaw = abs(np.degrees(_yaw(rotations[k]) - bp.start_yaw))
         if offset > REPLAN_POSITION or yaw > REPLAN_YAW_DEG:  # not a failure: the plan's picture was out of date
             return self._recover(context, course, bp.id, t, f"lies {offset * 1000:.1f} mm and {yaw:.1f} deg from "
                                                             "where the plan picks it", reopen=False,
@@ -180,6 +175,8 @@ class PickAndPlace(LeafSystem):
         bp = course.blocks[0]
         poses = self.get_input_port(0).Eval(context)
         X_WB, X_WF = poses[self._body_index[bp.id]], poses[self._finger_index]
+        if phase.name == "transit":  # above the block to pick, away from the structure: look at it
+            return self._check_placed(context, course, t)
         if phase.name == "close":
             finger = float(self.get_input_port(1).Eval(context)[0])
             if finger <= bp.grasp.width / 2 - GRASP_TOL:
@@ -199,6 +196,21 @@ class PickAndPlace(LeafSystem):
             course.placed.append(self._index_of[bp.id])
             course.blocks = course.blocks[1:]
             course.X_FB = None
+            return self._check_placed(context, course, t)
+        return course, False
+
+    def _check_placed(self, context, course: Course, t: float) -> tuple[Course, bool]:
+        """A placed block pushed off its goal is placed again, if nothing stands on it (after each placement
+        and before each pick)."""
+        world, rotations = self._measure(context)
+        for k in course.placed:
+            block_id = self._ids[k]
+            error, angle = goal_error(world[k], rotations[k], self._goal_of[block_id])
+            if (error > POSITION_TOL or angle > ANGLE_TOL_DEG) and not self._carries(k, course.placed):
+                course.placed.remove(k)
+                course.blocks.insert(0, next(b for b in self._plan.blocks if b.id == block_id))
+                return self._recover(context, course, block_id, t, f"pushed off its goal ({error * 1000:.1f} mm, "
+                                                                   f"{angle:.1f} deg)", reopen=False), True
         return course, False
 
     def _recover(self, context, course: Course, block_id: int, t: float, reason: str, *, reopen: bool,

@@ -55,6 +55,7 @@ class BlockPlan:
     goal: np.ndarray  # block centre in the structure (resting pose)
     supports: tuple[int, ...] = ()  # ids of the blocks it is set down on
     slot_walls: tuple[int, ...] = ()  # ids of the placed blocks it goes in between flush (placement.py)
+    start_yaw: float = 0.0  # rad the block is turned about z where it is picked (a closed-loop re-plan's)
     poses: dict[str, RigidTransform] = field(default_factory=dict)  # TCP key poses
     q: dict[str, np.ndarray] = field(default_factory=dict)  # their IK solutions (9: arm, fingers)
     segments: list[Segment] = field(default_factory=list)
@@ -225,12 +226,24 @@ class Planner:
         structure = plan.structure
         old = next(b for b in plan.blocks if b.id == block_id)
         lo, hi = structure.lo_hi()
-        offset = slide_offset(side_gaps(lo, hi), lo, hi, old.index, placed, old.grasp)
-        step = Step(old.index, old.grasp)
-        bp = self._plan_block(structure, step, plan.supply, plan.goals, placed, old.supports, offset, q_now,
-                              start=np.asarray(world[old.index], float), start_yaw=yaw, world=world)
-        bp.slot_walls = old.slot_walls
-        return bp
+        block = structure.blocks[old.index]
+        # The planned grasp first; then the block's other grasps (a neighbour may now stand where a finger
+        # would go down).
+        others = [g for g in candidate_grasps(block.size, natural_yaw(self.base_xy, plan.goals[old.index]))
+                  if g.axis != old.grasp.axis]
+        error = None
+        for grasp in [old.grasp, *others]:
+            offset = slide_offset(side_gaps(lo, hi), lo, hi, old.index, placed, grasp)
+            try:
+                bp = self._plan_block(structure, Step(old.index, grasp), plan.supply, plan.goals, placed,
+                                      old.supports, offset, q_now, start=np.asarray(world[old.index], float),
+                                      start_yaw=yaw, world=world)
+            except BuildabilityError as exc:
+                error = exc
+                continue
+            bp.slot_walls = old.slot_walls
+            return bp
+        raise error
 
     def replan_transit(self, plan: Plan, bp: BlockPlan, world: np.ndarray, q_now: np.ndarray) -> BlockPlan:
         """``bp`` with its transit (to its pre-grasp) planned again from ``q_now``, the rest as it was."""
@@ -256,7 +269,7 @@ class Planner:
         block = structure.blocks[i]
         start = supply[i] if start is None else start
         pick_g = replace(g, yaw=g.yaw + start_yaw)  # the hand turns with a turned block; it carries it as planned
-        bp = BlockPlan(block.id, i, g, np.array(start, float), goals[i], supports)
+        bp = BlockPlan(block.id, i, g, np.array(start, float), goals[i], supports, start_yaw=start_yaw)
         if world is None:
             still = self._fixed(structure, supply, goals, placed, None)
         else:

@@ -78,7 +78,7 @@ class BuildSupervisor(LeafSystem):
         super().__init__()
         self.set_name("build_supervisor")
         plant = station.plant
-        self._plan_of = {bp.id: bp for bp in plan.blocks}
+        self._size_of = {b.id: np.asarray(b.size, float) for b in plan.structure.blocks}
         self._goal_of = {b.id: plan.goals[k] for k, b in enumerate(plan.structure.blocks)}
         self._lowered_onto = {bp.id: {*bp.supports, *bp.slot_walls} for bp in plan.blocks}
         self._robot = {int(b.index()): b.name() for b in station.robot_bodies}
@@ -124,7 +124,8 @@ class BuildSupervisor(LeafSystem):
             return []
         if phase.name == "close":
             finger = float(self.get_input_port(2).Eval(context)[0])
-            half_width = self._plan_of[phase.block_id].grasp.width / 2
+            # The narrower side: a re-planned pick (PickAndPlace) may grip the block across either side.
+            half_width = min(self._size_of[phase.block_id][:2]) / 2
             held = finger > half_width - GRASP_TOL
             return [Event(t, phase.block_id, "grasped" if held else "missed_grasp",
                           {"finger_mm": round(finger * 1000, 2), "half_width_mm": round(half_width * 1000, 2)})]
