@@ -3,8 +3,8 @@
 Every structure is planned as usual, then built with all three disturbances of issue 26 at once
 (robot/faults.py): each block starts ``--offset`` (5 mm) from where the plan picks it, turned by
 ``--yaw`` (5 degrees) either way; the finger pads' friction scaled by ``--friction`` (0.5); and once the
-first block stands, a shove of ``--push`` (2) times its sliding friction for 0.1 s (about 1.5 cm for a
-5 cm cube). Success is `execute`'s: every block
+first block that can slide stands (not a column or a tall block: stopping, those tip over), a shove of
+``--push`` (2) times its sliding friction for 0.1 s (1-3 cm for a 5 cm cube). Success is `execute`'s: every block
 within 5 mm and 3 degrees of its goal, the structure standing, no collision, no block given up. Reported:
 the success rate, the re-plans (and how many followed a failed check) and every failure with its block
 and reason; with ``--open-loop-too`` also the open-loop PlanFollower on the same disturbances.
@@ -50,6 +50,7 @@ def run_case(args: tuple[str, dict, dict, bool]) -> dict:
     start = time.perf_counter()
     result, _ = simulate_plan(plan, scenario, library, progress=False, closed_loop=closed_loop, faults=faults)
     return {"name": name, "blocks": len(structure), "closed_loop": closed_loop, "success": result.success,
+            "pushed_block": faults.pushed_block(plan),
             "worst_mm": round(max(b["position_error_m"] for b in result.blocks) * 1000, 2),
             "worst_deg": round(max(b["angle_error_deg"] for b in result.blocks), 2),
             "standing": result.final_stability, "collisions": len(result.collisions),
@@ -101,7 +102,8 @@ def main() -> int:
                 continue
             kind = "closed" if row["closed_loop"] else "open  "
             failed = sum(1 for r in row["replans"] if r["failed_attempts"] > 0)
-            print(f"{row['name']} ({row['blocks']} blocks) {kind}: {'success' if row['success'] else 'FAILED'}; "
+            shove = "no shove" if row["pushed_block"] is None else f"block {row['pushed_block']} shoved"
+            print(f"{row['name']} ({row['blocks']} blocks) {kind}, {shove}: {'success' if row['success'] else 'FAILED'}; "
                   f"{len(row['replans'])} re-plans ({failed} after a failed check); worst {row['worst_mm']} mm "
                   f"{row['worst_deg']} deg; standing {row['standing']:.0%}; {row['collisions']} collisions; "
                   f"{row['sim_s']} sim s in {row['wall_s']} s"
@@ -123,8 +125,10 @@ def main() -> int:
         replans = sum(len(r["replans"]) for r in mine)
         after_failure = sum(1 for r in mine for p in r["replans"] if p["failed_attempts"] > 0)
         label = "closed loop (PickAndPlace)" if closed else "open loop (PlanFollower)"
+        pushed = [r for r in mine if r["pushed_block"] is not None]
         print(f"{label}: {ok} of {len(mine)} built ({ok / len(mine):.1%}); {replans} re-plans, {after_failure} of them "
-              f"after a failed check; failures reported: {sum(len(r['failures']) for r in mine)}")
+              f"after a failed check; failures reported: {sum(len(r['failures']) for r in mine)}; shoved: "
+              f"{len(pushed)} structures, {sum(r['success'] for r in pushed)} of them built")
     print(f"wall time {time.perf_counter() - started:.0f} s; wrote {args.out / 'execute_faults.json'}")
     return 0
 

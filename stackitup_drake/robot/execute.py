@@ -80,7 +80,8 @@ class ExecutionResult:
             "controller": "pick_and_place (closed loop)" if self.closed_loop else "plan_follower (open loop)",
             "replans": self.replans,
             "failures": self.failures,
-            **({"faults": self.faults.to_dict()} if self.faults is not None and self.faults.any else {}),
+            **({"faults": {**self.faults.to_dict(), "pushed_block": self.faults.pushed_block(self.plan)}}
+               if self.faults is not None and self.faults.any and self.plan is not None else {}),
         }
 
 

@@ -3,11 +3,13 @@
 - ``supply_offset`` (m) and ``supply_yaw_deg``: every block starts that far from where the plan picks it, in a
   seeded random direction, turned by that much either way;
 - ``finger_friction``: the finger pads' friction coefficient scaled by this;
-- ``push``: once the first block is placed, as the arm sets off for the next one (the start of its
-  transit), a horizontal shove for PUSH_DURATION at the bottom of the first block (at its bottom face: it
-  slides rather than tips), in a seeded random direction, of this many times the block's sliding friction on
-  the table (mu m g). Below about 1.3 the block does not move; 2 slides a lone 5 cm cube 1-3 cm. (The run
-  keeps the shoved block in play through that transit: BuildRun.)
+- ``push``: once the first block that can slide is placed, as the arm sets off for the next one (the start
+  of its transit), a horizontal shove for PUSH_DURATION at the bottom of that block, in a seeded random
+  direction, of this many times its sliding friction on the table (mu m g). Below about 1.3 a block does not
+  move; 2 slides a 5 cm cube 1-3 cm. A block narrower than mu times its height (a column, a tall block)
+  cannot slide: stopping, friction tips it over, whatever the shove (a top-down grasp cannot stand it up
+  again), so it is not the one shoved. (The run keeps the shoved block in play through that transit:
+  BuildRun.)
 """
 
 from __future__ import annotations
@@ -60,14 +62,27 @@ class Faults:
         return replace(scenario, pad_contact=pad)
 
     def pusher(self, station: Station, plan: Plan) -> Pusher | None:
-        if not self.push or len(plan.blocks) < 2:
+        target = self.pushed_block(plan)
+        if target is None:
             return None
         angle = np.random.default_rng([self.seed, 27]).uniform(0, 2 * np.pi)
-        first = plan.blocks[0]
-        size = next(b.size for b in plan.structure.blocks if b.id == first.id)
-        force = self.push * DEFAULT_SETTINGS.friction * station.blocks[first.id].default_mass() * 9.81
-        return Pusher(station, first.id, plan.blocks[1].id, force * np.array([np.cos(angle), np.sin(angle), 0.0]),
+        size = next(b.size for b in plan.structure.blocks if b.id == target)
+        after = plan.order[plan.order.index(target) + 1]
+        force = self.push * DEFAULT_SETTINGS.friction * station.blocks[target].default_mass() * 9.81
+        return Pusher(station, target, after, force * np.array([np.cos(angle), np.sin(angle), 0.0]),
                       bottom=-size[2] / 2 + 0.002)
+
+    def pushed_block(self, plan: Plan) -> int | None:
+        """The block the shove hits: the first in the order, but the last, that can slide without tipping
+        (at least mu times as wide as it is tall); None if there is none or no shove."""
+        if not self.push:
+            return None
+        size = {b.id: b.size for b in plan.structure.blocks}
+        for block_id in plan.order[:-1]:
+            w, l, h = size[block_id]
+            if min(w, l) >= DEFAULT_SETTINGS.friction * h:
+                return block_id
+        return None
 
 
 class Pusher(LeafSystem):
