@@ -91,7 +91,9 @@ class PickAndPlace(LeafSystem):
         self.DeclareVectorInputPort("hand.state_measured", 4)
         self._course = self.DeclareAbstractState(AbstractValue.Make(Course(timeline, list(plan.blocks))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(CONTROL_PERIOD, 0.0, self._look)
-        course_ticket = {self.abstract_state_ticket(self._course)}
+        # The references follow the clock as well as the course: without the time ticket Drake would keep an
+        # output from one look to the next (a 100 Hz staircase for the arm's 1 kHz controller).
+        course_ticket = {self.time_ticket(), self.abstract_state_ticket(self._course)}
         self.DeclareVectorOutputPort("fr3.desired_state", 14, self._arm_state, prerequisites_of_calc=course_ticket)
         self.DeclareVectorOutputPort("fr3.desired_acceleration", 7, self._arm_acceleration,
                                      prerequisites_of_calc=course_ticket)
