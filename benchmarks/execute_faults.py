@@ -3,7 +3,8 @@
 Every structure is planned as usual, then built with all three disturbances of issue 26 at once
 (robot/faults.py): each block starts ``--offset`` (5 mm) from where the plan picks it, turned by
 ``--yaw`` (5 degrees) either way; the finger pads' friction scaled by ``--friction`` (0.5); and once the
-first block that can slide stands (not a column or a tall block: stopping, those tip over), a shove of
+first block that stands on the table and can slide there is placed (not a column or a tall block:
+stopping, those tip over; not a block on others: it would be shoved off them), a shove of
 ``--push`` (2) times its sliding friction for 0.1 s (1-3 cm for a 5 cm cube). Success is `execute`'s: every block
 within 5 mm and 3 degrees of its goal, the structure standing, no collision, no block given up. Reported:
 the success rate, the re-plans (and how many followed a failed check) and every failure with its block

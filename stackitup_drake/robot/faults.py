@@ -3,13 +3,13 @@
 - ``supply_offset`` (m) and ``supply_yaw_deg``: every block starts that far from where the plan picks it, in a
   seeded random direction, turned by that much either way;
 - ``finger_friction``: the finger pads' friction coefficient scaled by this;
-- ``push``: once the first block that can slide is placed, as the arm sets off for the next one (the start
-  of its transit), a horizontal shove for PUSH_DURATION at the bottom of that block, in a seeded random
-  direction, of this many times its sliding friction on the table (mu m g). Below about 1.3 a block does not
-  move; 2 slides a 5 cm cube 1-3 cm. A block narrower than mu times its height (a column, a tall block)
-  cannot slide: stopping, friction tips it over, whatever the shove (a top-down grasp cannot stand it up
-  again), so it is not the one shoved. (The run keeps the shoved block in play through that transit:
-  BuildRun.)
+- ``push``: once the first block that stands on the table and can slide there is placed, as the arm sets off
+  for the next one (the start of its transit), a horizontal shove for PUSH_DURATION at the bottom of that
+  block, in a seeded random direction, of this many times its sliding friction on the table (mu m g). Below
+  about 1.3 a block does not move; 2 slides a 5 cm cube 1-3 cm. A block narrower than mu times its height (a
+  column, a tall block) cannot slide: stopping, friction tips it over, whatever the shove (a top-down grasp
+  cannot stand it up again); a block on other blocks is shoved off them. Neither is the one shoved. (The run
+  keeps the shoved block in play through that transit: BuildRun.)
 """
 
 from __future__ import annotations
@@ -73,14 +73,17 @@ class Faults:
                       bottom=-size[2] / 2 + 0.002)
 
     def pushed_block(self, plan: Plan) -> int | None:
-        """The block the shove hits: the first in the order, but the last, that can slide without tipping
-        (at least mu times as wide as it is tall); None if there is none or no shove."""
+        """The block the shove hits: the first in the order, but the last, that stands on the table and can
+        slide there without tipping (at least mu times as wide as it is tall); None if there is none or no
+        shove."""
         if not self.push:
             return None
-        size = {b.id: b.size for b in plan.structure.blocks}
+        blocks = {b.id: (b, goal) for b, goal in zip(plan.structure.blocks, plan.goals)}
         for block_id in plan.order[:-1]:
-            w, l, h = size[block_id]
-            if min(w, l) >= DEFAULT_SETTINGS.friction * h:
+            block, goal = blocks[block_id]
+            w, l, h = block.size
+            on_table = goal[2] - h / 2 < 1e-4
+            if on_table and min(w, l) >= DEFAULT_SETTINGS.friction * h:
                 return block_id
         return None
 
