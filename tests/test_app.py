@@ -256,6 +256,23 @@ def test_an_arch_drawn_by_mouse_builds_shows_its_answer_and_the_fr3_builds_it(pa
     assert pad.element("replay").get_attribute("src").endswith("/replay.html")
 
 
+def test_freehand_strokes_are_read_into_typed_boxes(page):
+    """The arch drawn with the Pen, each outline in its type's colour, and Read strokes: the sketch reader
+    finds the three blocks, of their types, where they were drawn."""
+    pad = PadPage(page.driver, page.url)
+    for item in ARCH:
+        pad.draw_outline(item["box"], item["type"])
+    pad.element("read-strokes").click()
+    kind, text = pad.wait_message()
+    assert kind == "info" and text.startswith("read 3 block(s)"), text
+    boxes = sorted(pad.boxes(), key=lambda b: (b["y0"], b["x0"]))
+    expected = sorted(ARCH, key=lambda item: (item["box"][1], item["box"][0]))
+    assert [b["type"] for b in boxes] == [item["type"] for item in expected]
+    for b, item in zip(boxes, expected):
+        assert np.allclose([b["x0"], b["y0"], b["x1"], b["y1"]], item["box"], atol=2.5)
+    assert page.driver.execute_script("return pad.strokes.length") == 0
+
+
 def test_a_bad_upload_shows_an_error_and_keeps_the_drawing(page, tmp_path):
     pad = PadPage(page.driver, page.url)
     pad.draw_box([300, 400, 340, 500], "column")

@@ -93,6 +93,30 @@ class PadPage:
         mouse.pointer_up()
         actions.perform()
 
+    def stroke(self, points: list[tuple[float, float]]) -> None:
+        """One pen stroke through ``points`` (canvas pixels): press, move through them, release."""
+        from selenium.webdriver.common.actions.action_builder import ActionBuilder
+
+        actions = ActionBuilder(self.driver)
+        mouse = actions.pointer_action
+        viewport = [self._to_viewport(x, y) for x, y in points]
+        mouse.move_to_location(*viewport[0])
+        mouse.pointer_down()
+        for v in viewport[1:]:
+            mouse.move_to_location(*v)
+        mouse.pointer_up()
+        actions.perform()
+
+    def draw_outline(self, box: list[float], type_name: str | None, steps: int = 8) -> None:
+        """Draw the outline of ``box`` [x0, y0, x1, y1] freehand with the Pen, in ``type_name``'s colour."""
+        self.element("tool-pen").click()
+        self.pick_type(type_name)
+        x0, y0, x1, y1 = box
+        corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0)]
+        points = [(a + (c - a) * k / steps, b + (d - b) * k / steps)
+                  for (a, b), (c, d) in zip(corners, corners[1:]) for k in range(steps)]
+        self.stroke([*points, (x0, y0)])
+
     def draw_box(self, box: list[float], type_name: str | None) -> None:
         """Draw the box [x0, y0, x1, y1] (canvas pixels, y down) of ``type_name`` with the Box tool."""
         self.element("tool-box").click()
