@@ -27,10 +27,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from execute_synthetic import hand_made  # noqa: E402
+from execute_synthetic import hand_made
 
-from stackitup_drake.blocks import BlockLibrary, Structure  # noqa: E402
-from stackitup_drake.robot.faults import Faults  # noqa: E402
+from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.robot.faults import Faults
 
 
 def run_case(args: tuple[str, dict, dict, bool]) -> dict:

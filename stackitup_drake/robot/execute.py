@@ -23,8 +23,8 @@ from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.errors import StackitupError
 from stackitup_drake.io import optional_output, read_json, staged_output, write_bytes_atomic, write_json_atomic
 from stackitup_drake.robot.export import plan_to_dict, trajectory_csv
-from stackitup_drake.robot.order import BuildabilityError
 from stackitup_drake.robot.faults import Faults
+from stackitup_drake.robot.order import BuildabilityError
 from stackitup_drake.robot.pick_and_place import CONTROL_PERIOD, Course, PickAndPlace
 from stackitup_drake.robot.planner import TRAVEL_HEIGHT, Plan, Planner
 from stackitup_drake.robot.scenario import Scenario, load_scenario

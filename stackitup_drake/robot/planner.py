@@ -20,6 +20,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from stackitup_drake.blocks import BlockLibrary, Structure
+from stackitup_drake.contacts import TABLE, support_contacts
 from stackitup_drake.robot import fr3_model as fr3
 from stackitup_drake.robot.grasps import PLACE_DROP, Grasp, candidate_grasps, natural_yaw
 from stackitup_drake.robot.ik import full_q, solve_ik
@@ -29,7 +30,6 @@ from stackitup_drake.robot.planning_scene import HELD_SHRINK, FixedBox, HeldBox,
 from stackitup_drake.robot.scenario import Scenario
 from stackitup_drake.robot.supply import supply_positions
 from stackitup_drake.robot.trajectories import Segment, TrajectoryError, chain, plan_segment
-from stackitup_drake.contacts import TABLE, support_contacts
 from stackitup_drake.stability.geometry import validate_structure
 from stackitup_drake.stability.lp import lp_stability
 from stackitup_drake.stability.sim import rest_positions
