@@ -81,17 +81,7 @@ class PadPage:
 
     def drag(self, x0: float, y0: float, x1: float, y1: float, steps: int = 4) -> None:
         """Press the mouse at canvas pixel (x0, y0), move to (x1, y1) in ``steps``, release."""
-        from selenium.webdriver.common.actions.action_builder import ActionBuilder
-
-        (a, b), (c, d) = self._to_viewport(x0, y0), self._to_viewport(x1, y1)
-        actions = ActionBuilder(self.driver)
-        mouse = actions.pointer_action
-        mouse.move_to_location(a, b)
-        mouse.pointer_down()
-        for k in range(1, steps + 1):
-            mouse.move_to_location(round(a + (c - a) * k / steps), round(b + (d - b) * k / steps))
-        mouse.pointer_up()
-        actions.perform()
+        self.stroke([(x0 + (x1 - x0) * k / steps, y0 + (y1 - y0) * k / steps) for k in range(steps + 1)])
 
     def stroke(self, points: list[tuple[float, float]]) -> None:
         """One pen stroke through ``points`` (canvas pixels): press, move through them, release."""

@@ -118,15 +118,6 @@ class JobRunner:
             self._send(("cancel", job_id))
         return job
 
-    def wait(self, job: Job, timeout: float | None = None) -> bool:
-        """Block until ``job`` has finished (for scripts and tests); True if it did within ``timeout``."""
-        deadline = None if timeout is None else time.perf_counter() + timeout
-        while job.state not in FINISHED:
-            if deadline is not None and time.perf_counter() > deadline:
-                return False
-            time.sleep(0.05)
-        return True
-
     def close(self) -> None:
         """Stop the worker process."""
         self._closed = True

@@ -143,9 +143,8 @@ class BuildRun:
             now = self.root.get_time()
             phase = self.phase()
             play = in_play(self.plan, phase)
-            if self._pusher is not None and play is not None and phase.name == "transit" \
-                    and phase.block_id == self._pusher.after:  # a shoved block moves (an idle one is held)
-                play = play | {self._pusher.target}
+            if self._pusher is not None and play is not None:
+                play = play | self._pusher.moves(phase)
             self._idle.hold(self.root, play)
             if phase.name == "settle" and self.standing_start is None:
                 self.standing_start = self.poses()

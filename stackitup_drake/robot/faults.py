@@ -106,6 +106,10 @@ class Pusher(LeafSystem):
             "applied_spatial_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]), self._output,
             prerequisites_of_calc={self.abstract_state_ticket(self._start)})
 
+    def moves(self, phase: Phase) -> set[int]:
+        """The block it shoves in ``phase`` (to be in play there: an idle block is held still), else none."""
+        return {self.target} if phase.name == "transit" and phase.block_id == self.after else set()
+
     def _watch(self, context, state) -> None:
         phase = self.get_input_port(0).Eval(context)
         if context.get_abstract_state(self._start).get_value() < 0 and phase.name == "transit" \

@@ -20,7 +20,6 @@ is the phase it is in (the BuildSupervisor and the idle-block holding read it).
 
 from __future__ import annotations
 
-import bisect
 import copy
 from dataclasses import dataclass, field, replace
 
@@ -101,7 +100,7 @@ class PickAndPlace(LeafSystem):
         # The phase by the clock (as the PlanFollower's), so that the blocks held idle change exactly at the
         # phase boundaries; the checks run at the next look.
         self.DeclareAbstractOutputPort("phase", lambda: AbstractValue.Make(timeline.phases[0]),
-                                       lambda c, out: out.set_value(phase_at(self.course(c).timeline, c.get_time())),
+                                       lambda c, out: out.set_value(self.course(c).timeline.phase_at(c.get_time())),
                                        prerequisites_of_calc=course_ticket)
         self.DeclareAbstractOutputPort("course", lambda: AbstractValue.Make(Course(timeline, [])),
                                        lambda c, out: out.set_value(self.course(c)),
@@ -292,12 +291,6 @@ class PickAndPlace(LeafSystem):
             if j != k and abs(lo[j, 2] - hi[k, 2]) < 1e-4 and (lo[j, :2] < hi[k, :2]).all() and (hi[j, :2] > lo[k, :2]).all():
                 return True
         return False
-
-
-def phase_at(timeline: Timeline, t: float) -> Phase:
-    """The phase of ``timeline`` at time ``t`` (the first before it starts, the last after it ends)."""
-    starts = [p.t0 for p in timeline.phases]
-    return timeline.phases[max(0, min(bisect.bisect_right(starts, t) - 1, len(starts) - 1))]
 
 
 def _yaw(R: np.ndarray) -> float:

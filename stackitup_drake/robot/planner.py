@@ -247,16 +247,13 @@ class Planner:
 
     def replan_transit(self, plan: Plan, bp: BlockPlan, world: np.ndarray, q_now: np.ndarray) -> BlockPlan:
         """``bp`` with its transit (to its pre-grasp) planned again from ``q_now``, the rest as it was."""
-        structure = plan.structure
-        still = [FixedBox(b.id, world[k], b.size) for k, b in enumerate(structure.blocks)]
-        scene = build_planning_scene(self.scenario, still, pad_exempt=(bp.id,))
+        scene = build_planning_scene(self.scenario, _boxes_at(plan.structure, world), pad_exempt=(bp.id,))
         transit = self._segment(scene, "transit", [q_now, full_q(bp.q["pre_grasp"], q_now[7])], [], bp.id)
         return replace(bp, segments=[transit, *bp.segments[1:]])
 
     def replan_home(self, plan: Plan, world: np.ndarray, q_now: np.ndarray) -> Segment:
         """The return to the ready posture from ``q_now`` among the blocks where they are now."""
-        still = [FixedBox(b.id, world[k], b.size) for k, b in enumerate(plan.structure.blocks)]
-        scene = build_planning_scene(self.scenario, still)
+        scene = build_planning_scene(self.scenario, _boxes_at(plan.structure, world))
         return self._segment(scene, "home", [q_now, full_q(fr3.Q_READY, q_now[7])], [])
 
     def _plan_block(self, structure, step: Step, supply, goals, placed, supports, offset, q_prev, *,
@@ -273,7 +270,7 @@ class Planner:
         if world is None:
             still = self._fixed(structure, supply, goals, placed, None)
         else:
-            still = [FixedBox(b.id, world[k], b.size) for k, b in enumerate(structure.blocks)]
+            still = _boxes_at(structure, world)
         pick_scene = build_planning_scene(self.scenario, still, pad_exempt=(block.id,))
         others = [b for b in still if b.id != block.id]
         # Carried through the air the block keeps its true size; shrunk, it may leave the table and come
@@ -437,6 +434,11 @@ def _straight_segment(scene: PlanningScene, name: str, via, X0: RigidTransform, 
 def _piecewise(scene: PlanningScene, name: str, points: list[np.ndarray]) -> Segment:
     """One segment through ``points``, stopping at each."""
     return chain(name, [plan_segment(scene, name, [a, b]) for a, b in pairwise(points)])
+
+
+def _boxes_at(structure: Structure, world: np.ndarray) -> list[FixedBox]:
+    """Every block of ``structure`` lying still at its centre in ``world`` (N, 3), as a re-plan measured it."""
+    return [FixedBox(b.id, world[k], b.size) for k, b in enumerate(structure.blocks)]
 
 
 def _ids(ids) -> str:

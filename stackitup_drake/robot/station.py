@@ -24,7 +24,6 @@ the block with that force.
 
 from __future__ import annotations
 
-import bisect
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,7 +51,7 @@ from pydrake.systems.primitives import AffineSystem, ConstantVectorSource, Matri
 from stackitup_drake.blocks import Block, BlockLibrary, Structure
 from stackitup_drake.robot import fr3_model as fr3
 from stackitup_drake.robot.scenario import Scenario
-from stackitup_drake.robot.timeline import Phase, Timeline
+from stackitup_drake.robot.timeline import Timeline
 from stackitup_drake.stability.geometry import block_masses
 from stackitup_drake.stability.sim import DEFAULT_SETTINGS, SimSettings, add_blocks, add_table
 
@@ -237,15 +236,11 @@ def build_station(
 class PhaseClock(LeafSystem):
     """The plan's phase at the current time (output ``phase``, a timeline.Phase)."""
 
-    def __init__(self, phases: list[Phase]):
+    def __init__(self, timeline: Timeline):
         super().__init__()
         self.set_name("phase_clock")
-        self._phases, self._starts = phases, [p.t0 for p in phases]
-        self.DeclareAbstractOutputPort("phase", lambda: AbstractValue.Make(phases[0]),
-                                       lambda c, out: out.set_value(self.phase_at(c.get_time())))
-
-    def phase_at(self, t: float) -> Phase:
-        return self._phases[max(0, min(bisect.bisect_right(self._starts, t) - 1, len(self._phases) - 1))]
+        self.DeclareAbstractOutputPort("phase", lambda: AbstractValue.Make(timeline.phases[0]),
+                                       lambda c, out: out.set_value(timeline.phase_at(c.get_time())))
 
 
 class PlanFollower(Diagram):
@@ -259,7 +254,7 @@ class PlanFollower(Diagram):
         arm = builder.AddNamedSystem("arm_reference", TrajectorySource(timeline.arm, 1))
         accel = builder.AddNamedSystem("arm_acceleration", TrajectorySource(timeline.arm.MakeDerivative(2)))
         finger = builder.AddNamedSystem("hand_reference", TrajectorySource(timeline.finger, 1))
-        clock = builder.AddSystem(PhaseClock(timeline.phases))
+        clock = builder.AddSystem(PhaseClock(timeline))
         builder.ExportOutput(arm.get_output_port(), "fr3.desired_state")
         builder.ExportOutput(accel.get_output_port(), "fr3.desired_acceleration")
         builder.ExportOutput(finger.get_output_port(), "hand.desired_state")

@@ -10,6 +10,8 @@ the squeeze stops at once, then opens them.
 
 from __future__ import annotations
 
+import bisect
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +44,14 @@ class Timeline:
     @property
     def duration(self) -> float:
         return self.phases[-1].t1
+
+    @functools.cached_property
+    def _starts(self) -> list[float]:
+        return [p.t0 for p in self.phases]
+
+    def phase_at(self, t: float) -> Phase:
+        """The phase at time ``t`` (the first before the timeline starts, the last after it ends)."""
+        return self.phases[max(0, min(bisect.bisect_right(self._starts, t) - 1, len(self.phases) - 1))]
 
 
 class _Builder:
