@@ -62,30 +62,30 @@ def main() -> None:
 
     library = BlockLibrary.default()
     generator = StructureGenerator(library, GeneratorConfig(min_blocks=args.min_blocks, max_blocks=args.max_blocks))
-    cases = {} if args.no_hand_made else dict(hand_made(library))
+    cases = {} if args.no_hand_made else {name: (s, library) for name, s in hand_made(library).items()}
     wanted = len(cases) + args.structures
     seed = args.seed
     while len(cases) < wanted:
         structure = generator.generate(seed)
         if args.min_blocks <= len(structure) <= args.max_blocks:
-            cases[f"generator seed {seed}"] = structure
+            cases[f"generator seed {seed}"] = (structure, library)
         seed += 1
 
     if args.builds is not None:
         for path in sorted(args.builds.rglob("structure.json")):
             doc = json.loads(path.read_text())
             lib = BlockLibrary.from_dict(doc["library"], source=str(path)) if "library" in doc else library
-            cases[f"build {path.parent.name}"] = Structure.load(path, lib)
+            cases[f"build {path.parent.name}"] = (Structure.load(path, lib), lib)  # a build's own library
 
     root = args.out or Path(tempfile.mkdtemp(prefix="execute-bench-"))
     rows, reasons = [], collections.Counter()
     start = time.perf_counter()
-    for k, (name, structure) in enumerate(cases.items(), 1):
+    for k, (name, (structure, case_library)) in enumerate(cases.items(), 1):
         folder = root / f"case{k:02d}"
         folder.mkdir(parents=True, exist_ok=True)
         (folder / "structure.json").write_text(json.dumps(structure.to_dict()))
         try:
-            result = execute_dir(folder, library, html=False, progress=False)
+            result = execute_dir(folder, case_library, html=False, progress=False)
         except StackitupError as exc:
             reason = str(exc).split("(")[1].split(")")[0] if "(" in str(exc) else "error"
             reasons[reason] += 1

@@ -264,6 +264,11 @@ def score_sketch(entry: dict, folder: str, library_dict: dict, parse_only: bool,
         rec["hidden_blocks"] = int(result.hidden_count)
         rec["n_blocks"] = len(result.structure)
         rec["iterations"] = len(result.run.iterations)
+        rec["robot_order"] = result.order is not None
+        rec["order_problem"] = result.order_problem
+        build = Path(folder) / "builds" / Path(entry["file"]).stem  # for benchmarks/execute_synthetic.py --builds
+        build.mkdir(parents=True, exist_ok=True)
+        (build / "structure.json").write_text(json.dumps(result.to_json()))
         check = getattr(sim_module, "strict_check", None)
         if getattr(result.sim, "strict", False):  # the build's final verdict is already the strict check's
             rec["strict_stability"] = float(result.sim.stability)
@@ -391,6 +396,22 @@ def failure_classes(recs: list[dict]) -> list[tuple[str, int, list[str]]]:
     return sorted(((k, len(v), v) for k, v in classes.items()), key=lambda c: -c[1])
 
 
+def robot_orders(recs: list[dict]) -> str:
+    """How many stable builds have an assembly order for the robot (robot/order.py: every prefix stands,
+    every block graspable), by whether the sketch needs hidden supports; why the others have none: a block
+    the Franka Hand cannot grasp (the random libraries' sides reach 30 cm; the hand opens 8 cm), or another
+    reason, listed."""
+    lines = ["robot assembly order (builds that stand by the strict check; structure.json under OUT/builds):"]
+    for name, group in (("hidden supports needed", True), ("not needed", False)):
+        stood = [r for r in recs if r["hidden_needed"] == group and (r["strict_stability"] or 0.0) >= 1.0]
+        without = [r for r in stood if not r.get("robot_order")]
+        ungraspable = [r for r in without if "no top-down grasp fits" in (r.get("order_problem") or "")]
+        lines.append(f"  {name}: {len(stood) - len(without)} of {len(stood)} have one; of the "
+                     f"{len(without)} without, {len(ungraspable)} have a block no top-down grasp fits")
+        lines += [f"    {r['file']}: {r.get('order_problem')}" for r in without if r not in ungraspable]
+    return "\n".join(lines)
+
+
 # ----------------------------------------------------------------------------------------------- main
 
 
@@ -469,6 +490,8 @@ def main(argv: list[str] | None = None) -> int:
     print("failure classes (count, examples):")
     for name, count, files in classes[:40]:
         print(f"  {count:3d}  {name}: {', '.join(files[:4])}")
+    if not args.parse_only:
+        print("\n" + robot_orders(recs))
     report = {
         "command": " ".join(["python", "benchmarks/generalisation.py", *(argv if argv is not None else sys.argv[1:])]),
         "n": args.n, "seed": args.seed, "libraries": n_libraries, "parse_only": args.parse_only,
@@ -482,7 +505,7 @@ def main(argv: list[str] | None = None) -> int:
         "sketches": recs,
     }
     (out / "report.json").write_text(json.dumps(report, indent=1))
-    (out / "report.md").write_text(md)
+    (out / "report.md").write_text(md if args.parse_only else f"{md}\n```\n{robot_orders(recs)}\n```\n")
     return 0
 
 

@@ -274,6 +274,30 @@ def test_no_repair_when_the_library_cannot_fill_the_gap():
     assert repairs == [] and repaired is structure
 
 
+
+def test_the_support_search_prefers_a_repair_the_robot_can_build():
+    """A porch roof overhanging its post, a small cap drawn on its back end. A heavy weight hidden behind the
+    cap holds it (nothing of it shows: the best repair by the front view), but the roof would fall the
+    moment the arm let go of it, before the weight can go on: no assembly order. A hidden post under the
+    overhang shows, and the robot can build it: that is the repair taken."""
+    lib = BlockLibrary.from_dict({"name": "porch", "units": "m", "types": {
+        "post": {"size": [0.04, 0.06, 0.15], "color": "#ff0000", "mass": 0.3},
+        "roof": {"size": [0.30, 0.06, 0.02], "color": "#0000ff", "mass": 0.3},
+        "cap": {"size": [0.04, 0.02, 0.05], "color": "#00ff00", "mass": 0.05},
+        "weight": {"size": [0.04, 0.04, 0.04], "color": "#ffff00", "mass": 2.0}}})
+    structure = Structure([_block(0, lib, "post", [-0.10, -0.03, 0.0]), _block(1, lib, "roof", [-0.12, -0.03, 0.15]),
+                           _block(2, lib, "cap", [-0.12, -0.03, 0.17])])
+    falling = lp_stability(structure, lib).falling
+    search = SupportSearch(lib, 3)
+    options = search.repairs(structure, 1)
+    assert options[0].kind == "counterweight" and options[0].shown == 0 and not options[0].falling
+    assert not search.buildable(options[0].structure)
+    repaired, repairs = search.repair_all(structure, falling)
+    assert [(r.kind, [b.type for b in r.blocks]) for r in repairs] == [("pillar", ["post"])]
+    assert lp_stability(repaired, lib).stable
+    order, problem = robot_order(repaired, lib)
+    assert problem is None and sorted(order) == [b.id for b in repaired.blocks]
+
 # --- assembly order ----------------------------------------------------------------------------------
 
 

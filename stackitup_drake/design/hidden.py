@@ -11,8 +11,10 @@ is the top of a pattern that does not hold; it is repaired by
 - *evolving* an overhang into a cantilever with counterbalance: a hidden block on the supported end.
 
 Hidden blocks go behind the visible ones where they can (the front view changes as little as possible):
-among repairs that stand, the one whose blocks show least in the front view wins, then the fewest blocks.
-Each proposal is checked with the fast judge before it is offered.
+among repairs that stand, one the robot can build comes first (an assembly order whose every prefix stands
+and whose every block can be grasped: robot/order.py, the planner `execute` uses), then the one whose blocks
+show least in the front view, then the fewest blocks. Each proposal is checked with the fast judge before it
+is offered.
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ from stackitup_drake.synth.generator import WORKSPACE_HI, WORKSPACE_LO, workspac
 
 HEIGHT_TOL = 1e-3  # a column fills a gap when its height matches to within this (m)
 PILLAR_OVERLAP = 1 / 3  # a pillar beside a block below holds at least this share of the block it supports
+# Standing repairs tried for an assembly order, best first, before the best is taken anyway: a porch roof's many
+# counterweights (one per library block) can come before the first post under its overhang (seed 104, sketch 025).
+BUILDABLE_CHECKS = 24
 # A proposed hidden block may touch the structure but not overlap it at all (a stricter test than the
 # judges' interpenetration tolerance: a hidden block is placed exactly, never rounded).
 OVERLAP_TOL = 1e-6
@@ -141,10 +146,40 @@ def shown_area(structure: Structure, hidden_ids: set[int], samples: int = 24) ->
 class SupportSearch:
     """Proposes and checks hidden-support repairs for one structure over one library."""
 
-    def __init__(self, library: BlockLibrary, next_id: int):
+    def __init__(self, library: BlockLibrary, next_id: int, base_xy: np.ndarray | None = None):
         self.library = library
         self.types = [(t.name, np.asarray(t.size, dtype=float)) for t in library]
         self.next_id = next_id
+        self.base_xy = base_xy  # where the robot stands (default: the shipped station's)
+
+    def _base(self) -> np.ndarray:
+        from stackitup_drake.robot.order import default_base_xy
+
+        if self.base_xy is None:
+            self.base_xy = default_base_xy()
+        return self.base_xy
+
+    def buildable(self, structure: Structure) -> bool:
+        """Whether the robot has an assembly order for ``structure`` (robot/order.py, the hand's grasps)."""
+        from stackitup_drake.robot.order import BuildabilityError, assembly_order
+
+        try:
+            assembly_order(structure, self.library, base_xy=self._base())
+        except BuildabilityError:
+            return False
+        return True
+
+    def choose(self, structure: Structure, options: list[Repair]) -> Repair:
+        """The repair of ``structure`` to take among ``options`` (best first): the first that makes it
+        stand and that the robot can build (of the first BUILDABLE_CHECKS standing ones), else the best. A
+        repair that leaves blocks falling has no order to check yet, nor has one of a structure with a
+        block the hand cannot grasp (a library's block wider than it opens)."""
+        from stackitup_drake.robot.order import geometric_grasps
+
+        if not all(geometric_grasps(structure, self._base())):
+            return options[0]
+        standing = [r for r in options if not r.falling][:BUILDABLE_CHECKS]
+        return next((r for r in standing if self.buildable(r.structure)), options[0])
 
     def repairs(self, structure: Structure, target: int) -> list[Repair]:
         """Every checked repair for the falling block ``target``, best first."""
@@ -281,7 +316,7 @@ class SupportSearch:
             for target in failure_roots(structure, falling):
                 options = self.repairs(structure, target)
                 if options:
-                    best = self._take(options[0])
+                    best = self._take(self.choose(structure, options))
                     applied.append(best)
                     structure, falling = best.structure, best.falling
                     progress = True
