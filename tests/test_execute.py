@@ -237,3 +237,28 @@ def test_pick_and_place_gives_up_on_a_block_it_cannot_pick_and_says_why():
     assert len(course.failures) == 1 and course.failures[0]["block"] == 0
     assert "tilted" in course.failures[0]["reason"] and "picked top-down" in course.failures[0]["reason"]
     assert run.report().events == [] and run.root.get_time() < 6.0  # no grasp tried: straight home
+
+
+def test_blocks_thinner_than_the_pads_are_held_low_and_built(tmp_path):
+    """An 11 mm cube on a 12 mm slab: blocks thinner than the finger pads (18.5 mm) are held with the pads
+    ending just above what lies under them, and the arm builds the stack within tolerance."""
+    from stackitup_drake.robot.execute import execute_dir
+    from stackitup_drake.robot.grasps import MIN_GRASP_HEIGHT, PAD_FLOOR_CLEARANCE, PAD_HEIGHT, candidate_grasps
+
+    thin = BlockLibrary.from_dict({"name": "thin", "units": "m", "types": {
+        "slab": {"size": [0.06, 0.04, 0.012], "color": "#ff0000", "mass": 0.03},
+        "cube": {"size": [0.011, 0.011, 0.011], "color": "#0000ff", "mass": 0.002}}})
+    for name in ("slab", "cube"):
+        size = thin[name].size
+        (grasp, *_) = candidate_grasps(size, 0.0)
+        pad_bottom = grasp.tcp_height - PAD_HEIGHT / 2  # relative to the block's centre
+        assert pad_bottom == pytest.approx(PAD_FLOOR_CLEARANCE - size[2] / 2)
+    assert candidate_grasps([0.03, 0.03, MIN_GRASP_HEIGHT - 0.001], 0.0) == []
+    assert candidate_grasps(LIB["board"].size, 0.0)[0].tcp_height == 0.0  # 20 mm: held at mid-height, as before
+    slab, cube = thin["slab"].size, thin["cube"].size
+    (tmp_path / "structure.json").write_text(json.dumps({"library": thin.to_dict(), **Structure([
+        Block(0, "slab", slab, [0.0, -0.05, slab[2] / 2]),
+        Block(1, "cube", cube, [0.01, -0.05, slab[2] + cube[2] / 2])]).to_dict()}))
+    result = execute_dir(tmp_path, html=False, progress=False)
+    assert result.success and result.final_stability == 1.0 and not result.collisions
+    assert max(b["position_error_m"] for b in result.blocks) < 0.005

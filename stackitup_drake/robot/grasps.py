@@ -2,9 +2,10 @@
 
 The hand points straight down; its fingers close along the hand's y axis, which is world x or world y (the
 grasp *axis*). The tool centre point (TCP, the middle of the finger pads) sits on the block's vertical
-centre line, ``GRASP_DEPTH`` below its top face (or at mid-height for thin blocks). Blocks lie upright and
-axis-aligned both in the supply area and in the structure, so one grasp (block -> TCP transform) serves
-the pick and the place.
+centre line, ``GRASP_DEPTH`` below its top face, at mid-height for thin blocks, and for blocks thinner than
+the pads high enough that the pads end ``PAD_FLOOR_CLEARANCE`` above the block's bottom (what lies under it).
+Blocks lie upright and axis-aligned both in the supply area and in the structure, so one grasp (block -> TCP
+transform) serves the pick and the place.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ PAD_WIDTH = 0.0175
 PAD_HEIGHT = 0.0185
 FINGER_CLEARANCE = 0.01  # gap between each open pad and the block's side, per side
 MAX_GRASP_WIDTH = HAND_MAX_OPENING - 0.005  # fr3.md: a side of at most about 75 mm
-MIN_GRASP_HEIGHT = PAD_HEIGHT + 0.001  # thinner blocks would put the pads on the surface below them
+PAD_FLOOR_CLEARANCE = 0.0005  # the pads' bottom at least this far above the block's bottom (the surface under it)
+MIN_GRASP_HEIGHT = 0.008  # thinner blocks leave the pads too little to hold (7.5 mm of pad against the block)
 GRASP_DEPTH = 0.012  # TCP this far below the top face: tall blocks are held near the top
 PLACE_DROP = 0.001  # a block is released this far above its resting height
 FINGER_MARGIN = 0.003  # room kept between a finger and any other block (m)
@@ -70,9 +72,10 @@ def natural_yaw(base_xy, p) -> float:
 
 
 def grasp_height(size) -> float:
-    """TCP height above the block centre: GRASP_DEPTH below the top, or the centre of a thin block."""
+    """TCP height above the block centre: GRASP_DEPTH below the top, or the centre of a thin block, or, for
+    a block thinner than the pads, where their bottom is PAD_FLOOR_CLEARANCE above the block's bottom."""
     h = float(size[2])
-    return max(0.0, h / 2 - GRASP_DEPTH)
+    return max(0.0, h / 2 - GRASP_DEPTH, PAD_HEIGHT / 2 + PAD_FLOOR_CLEARANCE - h / 2)
 
 
 def candidate_grasps(size, natural_yaw: float) -> list[Grasp]:

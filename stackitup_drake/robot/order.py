@@ -100,7 +100,7 @@ def assembly_order(
             if above.any():
                 return None, f"lies under block {structure.blocks[p[above][0]].id}"
         if not grasps[i]:
-            return None, "no top-down grasp fits it (wider than the hand opens, or thinner than its pads)"
+            return None, "no top-down grasp fits it (wider than the hand opens, or too thin to hold)"
         grasp = next((g for g in grasps[i] if hand_clear(g, (lo[i] + hi[i]) / 2, lo[placed], hi[placed])), None)
         if grasp is None:
             return None, "no room for the fingers or the hand, grasping across x or y"

@@ -22,7 +22,7 @@ from pydrake.math import RigidTransform
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.contacts import TABLE, support_contacts
 from stackitup_drake.robot import fr3_model as fr3
-from stackitup_drake.robot.grasps import PLACE_DROP, Grasp, candidate_grasps, natural_yaw
+from stackitup_drake.robot.grasps import MAX_GRASP_WIDTH, MIN_GRASP_HEIGHT, PLACE_DROP, Grasp, candidate_grasps, natural_yaw
 from stackitup_drake.robot.ik import full_q, solve_ik
 from stackitup_drake.robot.order import BuildabilityError, Step, assembly_order
 from stackitup_drake.robot.placement import side_gaps, slide_offset, slot_walls
@@ -141,8 +141,8 @@ class Planner:
         if ungraspable:
             raise BuildabilityError(
                 "ungraspable", ungraspable,
-                f"blocks {_ids(ungraspable)} are wider than the hand opens (75 mm) both in x and in y, "
-                "or thinner than its finger pads (19.5 mm)",
+                f"blocks {_ids(ungraspable)} are wider than the hand opens ({MAX_GRASP_WIDTH * 1000:.0f} mm) both in x "
+                f"and in y, or thinner than it can hold ({MIN_GRASP_HEIGHT * 1000:.0f} mm)",
             )
         if unreachable:
             raise BuildabilityError(
