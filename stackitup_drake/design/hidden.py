@@ -171,14 +171,20 @@ class SupportSearch:
 
     def choose(self, structure: Structure, options: list[Repair]) -> Repair:
         """The repair of ``structure`` to take among ``options`` (best first): the first that makes it
-        stand and that the robot can build (of the first BUILDABLE_CHECKS standing ones), else the best. A
-        repair that leaves blocks falling has no order to check yet, nor has one of a structure with a
-        block the hand cannot grasp (a library's block wider than it opens)."""
+        stand and that the robot can build (an assembly order is searched for the first BUILDABLE_CHECKS of
+        those whose hidden blocks the hand can grasp at all); where none stands, the first leaving as few
+        blocks falling as the best whose hidden blocks the hand can grasp (an order can only be checked once
+        all stands); else the best. Nothing is checked for a structure with a drawn block the hand cannot
+        grasp (a library's block wider than it opens): it has no order whatever the repair."""
+        from stackitup_drake.robot.grasps import candidate_grasps
         from stackitup_drake.robot.order import geometric_grasps
 
         if not all(geometric_grasps(structure, self._base())):
             return options[0]
-        standing = [r for r in options if not r.falling][:BUILDABLE_CHECKS]
+        graspable = [r for r in options if all(candidate_grasps(b.size, 0.0) for b in r.blocks)]
+        if options[0].falling:
+            return next((r for r in graspable if len(r.falling) == len(options[0].falling)), options[0])
+        standing = [r for r in graspable if not r.falling][:BUILDABLE_CHECKS]
         return next((r for r in standing if self.buildable(r.structure)), options[0])
 
     def repairs(self, structure: Structure, target: int) -> list[Repair]:
