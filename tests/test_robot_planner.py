@@ -190,3 +190,28 @@ def test_trajectories_are_continuous_and_within_limits():
         traj = seg.trajectory
         np.testing.assert_allclose(traj.EvalDerivative(traj.start_time(), 1).ravel()[:7], 0.0, atol=1e-6)
         np.testing.assert_allclose(traj.EvalDerivative(traj.end_time(), 1).ravel()[:7], 0.0, atol=1e-6)
+
+
+def test_a_finger_passes_over_a_neighbour_only_as_high_as_the_ik_keeps_clear():
+    """Two stacks of 14 mm cubes 1 cm apart (seed 104, sketch 057). A cube thinner than the pads is held
+    with them ending 0.5 mm above its bottom: set down on the first stack with the fingers closing along x,
+    one finger would pass 0.5 mm over the second stack, closer than the IK keeps any geometry (3 mm). The
+    order takes the grasp closing along y there, and the planner plans it."""
+    cubes = BlockLibrary.from_dict({"name": "cubes", "units": "m", "types": {
+        "cube": {"size": [0.014, 0.014, 0.014], "color": "#ff0000", "mass": 0.005}}})
+    s = 0.014
+
+    def cube(i, x, level):
+        return Block(i, "cube", [s, s, s], [x + s / 2, 0.0, level * s + s / 2])
+
+    structure = Structure([cube(0, -0.019, 0), cube(1, 0.005, 0), cube(2, -0.019, 1), cube(3, 0.005, 1)])
+    for step in assembly_order(structure, cubes):
+        block_lo = structure.blocks[step.index].lo
+        f_lo, f_hi = finger_boxes(step.grasp, structure.blocks[step.index].position, top=1.0)
+        for j, other in enumerate(structure.blocks):  # no pad within 3 mm over a block it is not set down on
+            if j != step.index and other.hi[2] <= block_lo[2] + 1e-9 and other.lo[0] != block_lo[0]:
+                over = (f_lo[:, 0] < other.hi[0]) & (f_hi[:, 0] > other.lo[0]) & (f_lo[:, 1] < other.hi[1]) & (
+                    f_hi[:, 1] > other.lo[1])
+                assert not (over & (f_lo[:, 2] < other.hi[2] + 0.003)).any()
+    plan = Planner(load_scenario(), cubes, seed=0).plan(structure)
+    assert sorted(plan.order) == [0, 1, 2, 3]

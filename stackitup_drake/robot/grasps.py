@@ -128,14 +128,15 @@ def hand_box(grasp: Grasp, block_centre, top: float) -> tuple[np.ndarray, np.nda
     return lo[None], hi[None]
 
 
-def hand_clear(grasp: Grasp, block_centre, lo, hi, margin: float = FINGER_MARGIN) -> bool:
+def hand_clear(grasp: Grasp, block_centre, lo, hi, margin: float = FINGER_MARGIN, above: float = 0.0) -> bool:
     """Whether the open fingers and the hand body, coming straight down to grasp (or set down) the block
-    at ``block_centre``, stay ``margin`` clear (in x and y) of the boxes ``lo``, ``hi`` (M, 3)."""
+    at ``block_centre``, stay ``margin`` clear (in x and y) of the boxes ``lo``, ``hi`` (M, 3), or at least
+    ``above`` over their tops."""
     if len(lo) == 0:
         return True
     f_lo, f_hi = finger_boxes(grasp, block_centre, top=10.0)
     h_lo, h_hi = hand_box(grasp, block_centre, top=10.0)
-    return not boxes_overlap(np.vstack([f_lo, h_lo]), np.vstack([f_hi, h_hi]), lo, hi, [margin, margin, 0.0]).any()
+    return not boxes_overlap(np.vstack([f_lo, h_lo]), np.vstack([f_hi, h_hi]), lo, hi, [margin, margin, above]).any()
 
 
 def boxes_overlap(a_lo, a_hi, b_lo, b_hi, margin=0.0) -> np.ndarray:

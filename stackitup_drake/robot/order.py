@@ -23,6 +23,7 @@ import numpy as np
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.contacts import CONTACT_TOL, footprint_overlaps, resting_on
 from stackitup_drake.robot.grasps import Grasp, candidate_grasps, hand_clear, natural_yaw
+from stackitup_drake.robot.ik import MIN_DISTANCE
 from stackitup_drake.robot.placement import flanked, side_gaps
 from stackitup_drake.stability.lp import lp_stability
 
@@ -101,7 +102,12 @@ def assembly_order(
                 return None, f"lies under block {structure.blocks[p[above][0]].id}"
         if not grasps[i]:
             return None, "no top-down grasp fits it (wider than the hand opens, or too thin to hold)"
-        grasp = next((g for g in grasps[i] if hand_clear(g, (lo[i] + hi[i]) / 2, lo[placed], hi[placed])), None)
+        # The pads may end just above the blocks the block is set down on (the planner exempts them), but pass
+        # over any other placed block only as far above it as the planner's IK keeps every geometry.
+        on, beside = sorted(supports[i]), [j for j in placed if j not in supports[i]]
+        centre = (lo[i] + hi[i]) / 2
+        grasp = next((g for g in grasps[i] if hand_clear(g, centre, lo[on], hi[on])
+                      and hand_clear(g, centre, lo[beside], hi[beside], above=MIN_DISTANCE)), None)
         if grasp is None:
             return None, "no room for the fingers or the hand, grasping across x or y"
         if not slots and flanked(gaps, i, placed):
