@@ -270,3 +270,21 @@ def test_the_cells_of_a_hatched_post_are_no_slots(tmp_path):
     assert r.extras.get("hatched")
     matched, found = _scores(path, lib, truth)
     assert found == len(truth) and matched >= len(truth) - 1
+
+
+@pytest.mark.parametrize("library_index, seed, source, rotation, page, n_blocks, dimensions, bench_seed", [
+    (28, 1767470441, "porch-roof", -2.884, 337, 8, True, 103),  # seed 103, sketch 135: a crane, 5 blocks
+    (25, 1686309565, "twin-towers", -3.16, 580, 3, False, 102),  # seed 102, sketch 122: twin towers, 9 blocks
+])
+def test_a_small_grid_page_where_nothing_closes_is_read_again_enlarged(tmp_path, library_index, seed, source,
+                                                                        rotation, page, n_blocks, dimensions,
+                                                                        bench_seed):
+    """Faint pencil on a small grid page: at the working scale the rules and strokes, a pixel or two wide, merge
+    and no outline closes, so the whole sketch was refused. Read again at twice the scale, its blocks close."""
+    from stackitup_drake.sketch import raster
+
+    lib, path, truth, _ = _draw(tmp_path, library_index, seed, source, "pencil", "grid", rotation, page, n_blocks,
+                                label=True, dimensions=dimensions, bench_seed=bench_seed)
+    assert raster._blocks(raster._prepare(path)) is None  # nothing closes at the working scale
+    matched, found = _scores(path, lib, truth)
+    assert matched >= len(truth) - 1 and found <= len(truth)

@@ -52,6 +52,7 @@ from stackitup_drake.sketch.model import iou_matrix
 MAX_SIDE = 8000  # larger images are refused before decoding
 MIN_SIDE = 16  # smaller images are refused: too few pixels for a closed outline around an interior
 WORK_SIDE = 1000  # long side of the working resolution
+RETRY_ENLARGE = 2.0  # a page where no outline closes is read once more at this many times the working scale
 MAX_WORK_STROKE, WORK_STROKE, MIN_WORK_SIDE = 5.5, 4.0, 800  # thicker strokes: work at a coarser scale, never under 800 px (small blocks)
 
 # ---- light normalisation
@@ -1546,12 +1547,16 @@ class _Page:
     angle: float
 
 
-def _prepare(path: Path) -> _Page:
-    """Decode, normalise the light, pick the working scale, deskew, find the ink, drop ruled lines."""
+def _prepare(path: Path, enlarge: float = 1.0) -> _Page:
+    """Decode, normalise the light, pick the working scale, deskew, find the ink, drop ruled lines.
+    ``enlarge``: work at that many times the usual scale (the second reading of a page where nothing closed)."""
     bgr, f, (W, H) = load_image(path)
+    if enlarge != 1.0:
+        bgr = cv2.resize(bgr, None, fx=enlarge, fy=enlarge, interpolation=cv2.INTER_CUBIC)
+        f = W / bgr.shape[1]
     norm = normalise_light(bgr)
     angle, sw0 = estimate_rotation(norm)
-    if sw0 > MAX_WORK_STROKE and max(norm.shape[:2]) > MIN_WORK_SIDE:
+    if enlarge == 1.0 and sw0 > MAX_WORK_STROKE and max(norm.shape[:2]) > MIN_WORK_SIDE:
         # Thick strokes carry no detail a coarser image lacks: work where they are ~WORK_STROKE px wide.
         g = max(WORK_STROKE / sw0, MIN_WORK_SIDE / max(norm.shape[:2]))
         norm = cv2.resize(norm, None, fx=g, fy=g, interpolation=cv2.INTER_AREA)
@@ -1711,17 +1716,30 @@ def _colours(page: _Page, boxes: np.ndarray, interiors: np.ndarray, ground: floa
     return np.array(out)
 
 
+def _blocks(page: _Page) -> tuple[_Candidates, np.ndarray, np.ndarray, np.ndarray, float | None, bool] | None:
+    """The page's candidate holes and which are blocks (see _select), or None where no outline closes."""
+    holes = _with_hatched_holes(page, _with_layer_holes(page, _holes_in_drawing(page.mask, page.ink.sw)))
+    if not holes:
+        return None
+    cand = _candidates(page, holes)
+    boxes, idx, strips, ground, filled = _select(page, cand)
+    return None if len(idx) == 0 else (cand, boxes, idx, strips, ground, filled)
+
+
 def detect_boxes(path: str | Path) -> RasterResult:
     """Read an image and return its block outlines (see the module docstring)."""
     path = Path(path)
     page = _prepare(path)
-    holes = _with_hatched_holes(page, _with_layer_holes(page, _holes_in_drawing(page.mask, page.ink.sw)))
-    if not holes:
+    found = _blocks(page)
+    if found is None:
+        # Nothing closed: faint pencil and grid rules a pixel or two wide can merge at the working scale (a
+        # small page); read it again at twice the scale (seeds 102 and 103: 2 of the 4 refused small grid pages
+        # are then read).
+        page = _prepare(path, enlarge=RETRY_ENLARGE)
+        found = _blocks(page)
+    if found is None:
         raise SketchError(f"{path}: no closed block outline found (draw each block as a closed rectangle)")
-    cand = _candidates(page, holes)
-    boxes, idx, strips, ground, filled = _select(page, cand)
-    if len(idx) == 0:
-        raise SketchError(f"{path}: no closed block outline found (draw each block as a closed rectangle)")
+    cand, boxes, idx, strips, ground, filled = found
     colours = _colours(page, boxes[idx], cand.interiors[idx], ground, _tolerance(cand.strokes))
     coloured = bool(np.median(np.hypot(colours[:, 1], colours[:, 2])) >= COLOURED_MIN_CHROMA)
 
