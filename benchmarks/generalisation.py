@@ -27,9 +27,14 @@ other exception (a traceback: a bug) are caught and counted apart. Scores:
   where it is already the strict one (``result.sim.strict``), else, where stability/sim.py has
   ``strict_check`` (and without --no-strict), a strict re-check of the result.
 
+- the robot: whether the build has an assembly order the FR3 can follow (``result.order``: robot/order.py),
+  and why not; every build's structure.json is kept under OUT/builds/ for
+  ``benchmarks/execute_synthetic.py --builds OUT/builds``.
+
 A refused or crashed sketch scores 0 for resemblance and stability (as in `stackitup evaluate`). The report
 is split per style, library, structure source, paper and hidden supports needed or not; it is printed and
-written to OUT/report.json (every sketch's record, with its problems) and OUT/report.md (the tables).
+written to OUT/report.json (every sketch's record, with its problems) and OUT/report.md (the tables, and the
+robot orders of the builds that stand).
 """
 
 from __future__ import annotations
