@@ -87,6 +87,9 @@ def evaluate(folder: str | Path, library: BlockLibrary, *, seed: int = 0, out: P
     methods = methods or METHODS
     results = []
     jobs = [(m, name, hidden) for m in manifest for name, hidden in methods.items()]
+    from stackitup_drake.diffusion.sampler import RelationModels
+
+    models = RelationModels()  # loaded once for every build, each model when a graph first needs it
     for entry, name, hidden in tqdm(jobs, desc="evaluate", unit="build"):
         started = time.perf_counter()
         needed = str(entry.get("note", "")).strip().lower() == "hidden"
@@ -96,7 +99,8 @@ def evaluate(folder: str | Path, library: BlockLibrary, *, seed: int = 0, out: P
 
                 result = build_e2e(folder / entry["file"], library, seed=seed)
             else:
-                result = build_from_sketch(folder / entry["file"], library, seed=seed, hidden_supports=hidden)
+                result = build_from_sketch(folder / entry["file"], library, seed=seed, hidden_supports=hidden,
+                                           models=models)
         except (SketchError, StackitupError) as exc:
             results.append(CaseResult(entry["file"], entry.get("case", ""), needed, name, 0.0, 0.0, 0,
                                       time.perf_counter() - started, str(exc)))
