@@ -406,11 +406,13 @@ def robot_orders(recs: list[dict]) -> str:
     every block graspable), by whether the sketch needs hidden supports; why the others have none: a block
     the Franka Hand cannot grasp (the random libraries' sides reach 30 cm; the hand opens 8 cm), or another
     reason, listed."""
+    from stackitup_drake.robot.order import NO_GRASP
+
     lines = ["robot assembly order (builds that stand by the strict check; structure.json under OUT/builds):"]
     for name, group in (("hidden supports needed", True), ("not needed", False)):
         stood = [r for r in recs if r["hidden_needed"] == group and (r["strict_stability"] or 0.0) >= 1.0]
         without = [r for r in stood if not r.get("robot_order")]
-        ungraspable = [r for r in without if "no top-down grasp fits" in (r.get("order_problem") or "")]
+        ungraspable = [r for r in without if NO_GRASP in (r.get("order_problem") or "")]
         lines.append(f"  {name}: {len(stood) - len(without)} of {len(stood)} have one; of the "
                      f"{len(without)} without, {len(ungraspable)} have a block no top-down grasp fits")
         lines += [f"    {r['file']}: {r.get('order_problem')}" for r in without if r not in ungraspable]

@@ -82,13 +82,13 @@ def evaluate(folder: str | Path, library: BlockLibrary, *, seed: int = 0, out: P
              methods: dict[str, bool | None] | None = None) -> list[CaseResult]:
     """Build every manifest sketch with each method: True (StackItUp), False (the ablation) or None (the
     end-to-end baseline)."""
+    from stackitup_drake.diffusion.sampler import RelationModels
+
     folder = Path(folder)
     manifest = load_manifest(folder)
     methods = methods or METHODS
     results = []
     jobs = [(m, name, hidden) for m in manifest for name, hidden in methods.items()]
-    from stackitup_drake.diffusion.sampler import RelationModels
-
     models = RelationModels()  # loaded once for every build, each model when a graph first needs it
     for entry, name, hidden in tqdm(jobs, desc="evaluate", unit="build"):
         started = time.perf_counter()

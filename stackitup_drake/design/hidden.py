@@ -146,25 +146,17 @@ def shown_area(structure: Structure, hidden_ids: set[int], samples: int = 24) ->
 class SupportSearch:
     """Proposes and checks hidden-support repairs for one structure over one library."""
 
-    def __init__(self, library: BlockLibrary, next_id: int, base_xy: np.ndarray | None = None):
+    def __init__(self, library: BlockLibrary, next_id: int):
         self.library = library
         self.types = [(t.name, np.asarray(t.size, dtype=float)) for t in library]
         self.next_id = next_id
-        self.base_xy = base_xy  # where the robot stands (default: the shipped station's)
-
-    def _base(self) -> np.ndarray:
-        from stackitup_drake.robot.order import default_base_xy
-
-        if self.base_xy is None:
-            self.base_xy = default_base_xy()
-        return self.base_xy
 
     def buildable(self, structure: Structure) -> bool:
         """Whether the robot has an assembly order for ``structure`` (robot/order.py, the hand's grasps)."""
         from stackitup_drake.robot.order import BuildabilityError, assembly_order
 
         try:
-            assembly_order(structure, self.library, base_xy=self._base())
+            assembly_order(structure, self.library)
         except BuildabilityError:
             return False
         return True
@@ -177,9 +169,9 @@ class SupportSearch:
         all stands); else the best. Nothing is checked for a structure with a drawn block the hand cannot
         grasp (a library's block wider than it opens): it has no order whatever the repair."""
         from stackitup_drake.robot.grasps import candidate_grasps
-        from stackitup_drake.robot.order import geometric_grasps
+        from stackitup_drake.robot.order import default_base_xy, geometric_grasps
 
-        if not all(geometric_grasps(structure, self._base())):
+        if not all(geometric_grasps(structure, default_base_xy())):
             return options[0]
         graspable = [r for r in options if all(candidate_grasps(b.size, 0.0) for b in r.blocks)]
         if options[0].falling:

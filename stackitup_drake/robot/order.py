@@ -17,6 +17,7 @@ placed blocks are remembered.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -28,6 +29,7 @@ from stackitup_drake.robot.placement import flanked, side_gaps
 from stackitup_drake.stability.lp import lp_stability
 
 _MAX_EXPANSIONS = 20000
+NO_GRASP = "no top-down grasp fits it (wider than the hand opens, or too thin to hold)"  # why_not's reason
 
 
 class BuildabilityError(Exception):
@@ -55,9 +57,16 @@ def geometric_grasps(structure: Structure, base_xy) -> list[list[Grasp]]:
 
 def default_base_xy() -> np.ndarray:
     """Where the shipped station has the FR3's base (x, y)."""
+    return np.array(_shipped_base_xy())
+
+
+@cache
+def _shipped_base_xy() -> tuple[float, float]:
+    """The shipped scenario's base position, read once (every build's order and hidden-support search ask)."""
     from stackitup_drake.robot.scenario import load_scenario
 
-    return load_scenario().base_translation()[:2]
+    x, y = load_scenario().base_translation()[:2]
+    return float(x), float(y)
 
 
 def assembly_order(
@@ -101,7 +110,7 @@ def assembly_order(
             if above.any():
                 return None, f"lies under block {structure.blocks[p[above][0]].id}"
         if not grasps[i]:
-            return None, "no top-down grasp fits it (wider than the hand opens, or too thin to hold)"
+            return None, NO_GRASP
         # The pads may end just above the blocks the block is set down on (the planner exempts them), but pass
         # over any other placed block only as far above it as the planner's IK keeps every geometry.
         on, beside = sorted(supports[i]), [j for j in placed if j not in supports[i]]

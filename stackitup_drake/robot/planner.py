@@ -22,7 +22,9 @@ from pydrake.math import RigidTransform
 from stackitup_drake.blocks import BlockLibrary, Structure
 from stackitup_drake.contacts import TABLE, support_contacts
 from stackitup_drake.robot import fr3_model as fr3
-from stackitup_drake.robot.grasps import MAX_GRASP_WIDTH, MIN_GRASP_HEIGHT, PLACE_DROP, Grasp, candidate_grasps, natural_yaw
+from stackitup_drake.robot.grasps import (
+    MAX_GRASP_WIDTH, MIN_GRASP_HEIGHT, PLACE_DROP, Grasp, candidate_grasps, natural_yaw,
+)
 from stackitup_drake.robot.ik import full_q, solve_ik
 from stackitup_drake.robot.order import BuildabilityError, Step, assembly_order
 from stackitup_drake.robot.placement import side_gaps, slide_offset, slot_walls
